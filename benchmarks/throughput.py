@@ -83,7 +83,7 @@ def main() -> int:
                    (48000, 21, 256, 1), (48000, 21, 256, 4)] if not q else [(480, 21, 1024, 1), (48000, 21, 256, 1)]
         n_chunks = (1, 16)
     else:
-        configs = [(1, 21, 512, 1), (16, 21, 512, 1)] if q else [(1, 21, 1024, 1), (4, 21, 1024, 1), (16, 21, 1024, 1),
+        configs = [(1, 21, 1024, 1), (16, 21, 1024, 1), (64, 21, 1024, 1)] if q else [(1, 21, 1024, 1), (4, 21, 1024, 1), (16, 21, 1024, 1),
                                                                  (64, 21, 1024, 1), (16, 21, 1024, 2)]
         n_chunks = (1, 4)
     rows = []
@@ -115,7 +115,7 @@ def main() -> int:
                 sums.n.block_until_ready()
                 box[0] = st
 
-            t = timed(go, repeat=2)
+            t = timed(go, repeat=2 if gpu else 5)
             rows.append({"P": P, "R": R, "B": P * R, "chunk": Tc, "unroll": unroll, "T": Tc * n, "compile_s": compile_s,
                          "aligned_kernel": aligned, "samples_per_s": P * R * Tc * n / t})
             state = box[0]

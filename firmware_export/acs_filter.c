@@ -127,19 +127,6 @@ static float hermite_step(float z)
     return (u * u) * (3.0f - 2.0f * u);
 }
 
-/* p (x) q, Hamilton product */
-static void quat_mul(const float p[4], const float q[4], float out[4])
-{
-    float w = ((p[0] * q[0] - p[1] * q[1]) - p[2] * q[2]) - p[3] * q[3];
-    float x = ((p[0] * q[1] + p[1] * q[0]) + p[2] * q[3]) - p[3] * q[2];
-    float y = ((p[0] * q[2] - p[1] * q[3]) + p[2] * q[0]) + p[3] * q[1];
-    float z = ((p[0] * q[3] + p[1] * q[2]) - p[2] * q[1]) + p[3] * q[0];
-    out[0] = w;
-    out[1] = x;
-    out[2] = y;
-    out[3] = z;
-}
-
 /* q / |q|; the zero quaternion maps to the identity (rotation.quat_normalize) */
 static ACS_INLINE void quat_normalize(float q[4])
 {
@@ -182,18 +169,6 @@ static ACS_INLINE void quat_rotate(const float q[4], const float v[3], float out
     out[0] = (v[0] + q[0] * t0) + (q[2] * t2 - q[3] * t1);
     out[1] = (v[1] + q[0] * t1) + (q[3] * t0 - q[1] * t2);
     out[2] = (v[2] + q[0] * t2) + (q[1] * t1 - q[2] * t0);
-}
-
-/* R(q)^T v = quat_rotate(q*, v). With u -> -u: t -> -t and u x t unchanged, and IEEE
- * rounding is symmetric, so (v + w (-t)) + u x t = (v - w t) + u x t exactly. */
-static void quat_rotate_inv(const float q[4], const float v[3], float out[3])
-{
-    float t0 = 2.0f * (q[2] * v[2] - q[3] * v[1]);
-    float t1 = 2.0f * (q[3] * v[0] - q[1] * v[2]);
-    float t2 = 2.0f * (q[1] * v[1] - q[2] * v[0]);
-    out[0] = (v[0] - q[0] * t0) + (q[2] * t2 - q[3] * t1);
-    out[1] = (v[1] - q[0] * t1) + (q[3] * t0 - q[1] * t2);
-    out[2] = (v[2] - q[0] * t2) + (q[1] * t1 - q[2] * t0);
 }
 
 /* atan2 that is 0 at (0, 0) (rotation.safe_atan2) */
@@ -439,82 +414,98 @@ void acs_init_q(acs_state *s, const float q0[4], int use_mag)
 }
 
 /* The filtered branch of core.step (state already aligned), in scalars so that the
- * compiler keeps everything in registers. Terms that are exactly zero in the JAX step (the
- * z component of the tilt correction, x/y of the yaw correction) are left out: x + 0 = x,
- * so the values are the same. */
+ * compiler keeps everything in registers. One rotation matrix, of the propagated
+ * (unnormalised) attitude, serves the accelerometer, the magnetometer and the bias
+ * feedback; both Kalman corrections are applied in one product, followed by the step's
+ * only normalisation. */
 static void filter_step(acs_state *s, const float *gyr, const float *acc, const float *mag)
 {
     const float dt = s->c_dt;
     const float gx = gyr[0], gy = gyr[1], gz = gyr[2]; /* copies: the inputs may point into *s */
     const float ax = acc[0], ay = acc[1], az = acc[2];
-    const float mx = mag[0], my = mag[1], mz = mag[2];
     const float bx = s->bias[0], by = s->bias[1], bz = s->bias[2];
-    float q[4], dq[4], v[3], r[3];
-    float ox, oy, oz, rx, ry, rz, w, sc, nrm, t0, t1, e0, e1, e2, p_tilt, p_yaw, p_bias, dev, r_t, k_t;
-    float theta_y = 0.0f, w_norm, rest, k_b;
+    float pw, px, py, pz, r00, r01, r02, r10, r11, r12, r20, r21, r22;
+    float ox, oy, oz, rx, ry, rz, w, sc, nrm, tx, ty, tz = 0.0f, e0, e1, e2, f0, f1, f2;
+    float p_tilt, p_yaw, p_bias, dev, r_t, k_t, w_norm, rest, k_b, dw, dx, dy, dz;
+    float q[4];
 
-    /* ---- propagation: q <- normalize(q (x) exp_small((w - b) dt)) */
+    /* ---- propagation: q_p = q (x) exp_small((w - b) dt), not normalised */
     ox = gx - bx;
     oy = gy - by;
     oz = gz - bz;
     rx = ox * dt;
     ry = oy * dt;
     rz = oz * dt;
+    w = (rx * rx + ry * ry) + rz * rz;
+    if (w > 1.0f) { /* core._limit_angle: at most 1 rad per step (never, for real sensors) */
+        sc = 1.0f / sqrtf(w);
+        rx = rx * sc;
+        ry = ry * sc;
+        rz = rz * sc;
+    }
     exp_small_ws((rx * rx + ry * ry) + rz * rz, &w, &sc);
-    dq[0] = w;
-    dq[1] = sc * rx;
-    dq[2] = sc * ry;
-    dq[3] = sc * rz;
-    quat_mul(s->q, dq, q);
-    quat_normalize(q);
+    dx = sc * rx;
+    dy = sc * ry;
+    dz = sc * rz;
+    {
+        const float *c = s->q;
+        pw = ((c[0] * w - c[1] * dx) - c[2] * dy) - c[3] * dz;
+        px = ((c[0] * dx + c[1] * w) + c[2] * dz) - c[3] * dy;
+        py = ((c[0] * dy - c[1] * dz) + c[2] * w) + c[3] * dx;
+        pz = ((c[0] * dz + c[1] * dy) - c[2] * dx) + c[3] * w;
+    }
+    {   /* R(q_p), core._matrix */
+        const float xx = px * px, yy = py * py, zz = pz * pz;
+        const float xy = px * py, xz = px * pz, yz = py * pz;
+        const float wx = pw * px, wy = pw * py, wz = pw * pz;
+        r00 = 1.0f - 2.0f * (yy + zz);
+        r01 = 2.0f * (xy - wz);
+        r02 = 2.0f * (xz + wy);
+        r10 = 2.0f * (xy + wz);
+        r11 = 1.0f - 2.0f * (xx + zz);
+        r12 = 2.0f * (yz - wx);
+        r20 = 2.0f * (xz - wy);
+        r21 = 2.0f * (yz + wx);
+        r22 = 1.0f - 2.0f * (xx + yy);
+    }
     p_tilt = s->p_tilt + s->c_gq;
     p_yaw = s->p_yaw + s->c_gq;
     p_bias = s->p_bias + s->c_gb;
 
     /* ---- roll/pitch Kalman update */
     dev = fabsf(sqrtf(((ax * ax + ay * ay) + az * az) + 1e-12f) - ACS_GRAVITY);
-    v[0] = ax;
-    v[1] = ay;
-    v[2] = az;
-    quat_rotate(q, v, r);
+    f0 = (r00 * ax + r01 * ay) + r02 * az;
+    f1 = (r10 * ax + r11 * ay) + r12 * az;
+    f2 = (r20 * ax + r21 * ay) + r22 * az;
     e0 = s->acc_earth[0];
     e1 = s->acc_earth[1];
     e2 = s->acc_earth[2];
-    e0 = e0 + s->c_a_earth * (r[0] - e0);
-    e1 = e1 + s->c_a_earth * (r[1] - e1);
-    e2 = e2 + s->c_a_earth * (r[2] - e2);
-    nrm = 1.0f / sqrtf(((e0 * e0 + e1 * e1) + e2 * e2) + 1e-12f); /* vector / scalar: times 1 / scalar */
+    e0 = e0 + s->c_a_earth * (f0 - e0);
+    e1 = e1 + s->c_a_earth * (f1 - e1);
+    e2 = e2 + s->c_a_earth * (f2 - e2);
+    nrm = 1.0f / sqrtf(((e0 * e0 + e1 * e1) + e2 * e2) + 1e-12f);
     r_t = s->c_rt * (1.0f + ACS_ACC_GATE_GAIN * smooth_step(ACS_ACC_GATE_SHARPNESS * (dev - ACS_ACC_GATE_THRESHOLD)));
     k_t = p_tilt / (p_tilt + r_t);
-    t0 = k_t * (e1 * nrm); /* theta_t = k_t (u_y, -u_x, 0) */
-    t1 = k_t * -(e0 * nrm);
-    exp_small_ws(t0 * t0 + t1 * t1, &w, &sc);
-    dq[1] = sc * t0;
-    dq[2] = sc * t1;
-    {   /* exp(theta_t) (x) q, z = 0 */
-        const float q0 = q[0], q1 = q[1], q2 = q[2], q3 = q[3];
-        q[0] = (w * q0 - dq[1] * q1) - dq[2] * q2;
-        q[1] = (w * q1 + dq[1] * q0) + dq[2] * q3;
-        q[2] = (w * q2 - dq[1] * q3) + dq[2] * q0;
-        q[3] = (w * q3 + dq[1] * q2) - dq[2] * q1;
-    }
-    quat_normalize(q);
+    tx = k_t * (e1 * nrm); /* theta_t = k_t (u_y, -u_x, 0) */
+    ty = -k_t * (e0 * nrm);
     p_tilt = (1.0f - k_t) * p_tilt;
-    s->acc_earth[0] = e0 + t1 * e2; /* acc_earth + theta_t x acc_earth */
-    s->acc_earth[1] = e1 + -(t0 * e2);
-    s->acc_earth[2] = e2 + (t0 * e1 - t1 * e0);
+    s->acc_earth[0] = e0 + ty * e2; /* core._tilt: v + theta_t x v */
+    s->acc_earth[1] = e1 - tx * e2;
+    s->acc_earth[2] = (e2 + tx * e1) - ty * e0;
 
     /* ---- yaw Kalman update */
     if (s->use_mag) {
-        float h, delta_y, m_norm, sdip, n_ref0, s_ref0, r_n, r_d, mgate, r_y, k_y, gam, a, d;
-        v[0] = mx;
-        v[1] = my;
-        v[2] = mz;
-        quat_rotate(q, v, r);
-        h = sqrtf((r[0] * r[0] + r[1] * r[1]) + 1e-12f);
-        delta_y = r[0] / h;
+        const float mx = mag[0], my = mag[1], mz = mag[2];
+        float n0, n1, n2, delta_y, m_norm, sdip, n_ref0, s_ref0, r_n, r_d, mgate, r_y, k_y, gam;
+        n0 = (r00 * mx + r01 * my) + r02 * mz;
+        n1 = (r10 * mx + r11 * my) + r12 * mz;
+        n2 = (r20 * mx + r21 * my) + r22 * mz;
+        f0 = n0 + ty * n2; /* the field after the tilt correction (core._tilt) */
+        f1 = n1 - tx * n2;
+        f2 = (n2 + tx * n1) - ty * n0;
+        delta_y = f0 / sqrtf((f0 * f0 + f1 * f1) + 1e-12f);
         m_norm = sqrtf(((mx * mx + my * my) + mz * mz) + 1e-12f);
-        sdip = -r[2] / m_norm;
+        sdip = -f2 / m_norm;
         if (s->mag_norm_ref <= 0.0f) { /* started from q0: first reading is the reference */
             n_ref0 = m_norm;
             s_ref0 = sdip;
@@ -528,35 +519,36 @@ static void filter_step(acs_state *s, const float *gyr, const float *acc, const 
                 + smooth_step(ACS_MAG_DIP_SHARPNESS * (r_d - ACS_MAG_DIP_THRESHOLD));
         r_y = s->c_ry * (1.0f + ACS_MAG_GATE_GAIN * mgate);
         k_y = p_yaw / (p_yaw + r_y);
-        theta_y = k_y * delta_y;
-        exp_small_ws(theta_y * theta_y, &a, &sc); /* exp((0, 0, theta_y)) (x) q */
-        d = sc * theta_y;
-        {
-            const float q0 = q[0], q1 = q[1], q2 = q[2], q3 = q[3];
-            q[0] = a * q0 - d * q3;
-            q[1] = a * q1 - d * q2;
-            q[2] = a * q2 + d * q1;
-            q[3] = a * q3 + d * q0;
-        }
-        quat_normalize(q);
+        tz = k_y * delta_y;
         p_yaw = (1.0f - k_y) * p_yaw;
         gam = s->c_gam * (1.0f - 0.5f * mgate);
         s->mag_norm_ref = n_ref0 + gam * (m_norm - n_ref0);
         s->mag_dip_ref = s_ref0 + gam * (sdip - s_ref0);
     }
 
+    /* ---- both corrections: q = normalize(exp_small(theta) (x) q_p), theta = (tx, ty, tz) */
+    exp_small_ws((tx * tx + ty * ty) + tz * tz, &dw, &sc);
+    dx = sc * tx;
+    dy = sc * ty;
+    dz = sc * tz;
+    q[0] = ((dw * pw - dx * px) - dy * py) - dz * pz;
+    q[1] = ((dw * px + dx * pw) + dy * pz) - dz * py;
+    q[2] = ((dw * py - dx * pz) + dy * pw) + dz * px;
+    q[3] = ((dw * pz + dx * py) - dy * px) + dz * pw;
+    quat_normalize(q);
+
     /* ---- gyro bias */
     w_norm = sqrtf(((ox * ox + oy * oy) + oz * oz) + 1e-12f);
     rest = hermite_step(ACS_REST_SHARPNESS * (1.0f - w_norm / ACS_REST_GYR_THRESHOLD))
            * hermite_step(ACS_REST_SHARPNESS * (1.0f - dev / ACS_REST_ACC_THRESHOLD));
     k_b = rest * p_bias / (p_bias + s->c_rb);
-    v[0] = t0; /* theta_t + (0, 0, theta_y) */
-    v[1] = t1;
-    v[2] = theta_y;
-    quat_rotate_inv(q, v, r);
-    s->bias[0] = (bx + k_b * (gx - bx)) - ACS_BIAS_MOTION_GAIN * r[0];
-    s->bias[1] = (by + k_b * (gy - by)) - ACS_BIAS_MOTION_GAIN * r[1];
-    s->bias[2] = (bz + k_b * (gz - bz)) - ACS_BIAS_MOTION_GAIN * r[2];
+    /* R(q_p)^T theta (core._mtv) */
+    f0 = (r00 * tx + r10 * ty) + r20 * tz;
+    f1 = (r01 * tx + r11 * ty) + r21 * tz;
+    f2 = (r02 * tx + r12 * ty) + r22 * tz;
+    s->bias[0] = (bx + k_b * (gx - bx)) - ACS_BIAS_MOTION_GAIN * f0;
+    s->bias[1] = (by + k_b * (gy - by)) - ACS_BIAS_MOTION_GAIN * f1;
+    s->bias[2] = (bz + k_b * (gz - bz)) - ACS_BIAS_MOTION_GAIN * f2;
     s->p_bias = (1.0f - k_b) * p_bias;
     s->p_tilt = p_tilt;
     s->p_yaw = p_yaw;

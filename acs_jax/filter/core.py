@@ -10,21 +10,25 @@ Notation: ``q`` body→ENU quaternion, ``R(q)`` its matrix, ``dt`` the sample's 
 
 **Low-pass** (per channel, cut-off ``f_c``): ``y ← y + α (x − y)``, ``α = 1 − exp(−2π f_c dt)``.
 
-**Propagation**: ``q ← q ⊗ exp((ω − b) dt)``; tilt and heading variances grow by
-``σ_g² dt`` (``σ_g`` = ``gyr_noise``); the bias variance by ``σ_b² dt``.
+**Propagation**: ``q_p = q ⊗ exp((ω − b) dt)`` (4th-order Taylor exponential, the angle
+limited to 1 rad per step; ``q_p`` is not normalised: it is within 1e-9 of unit, and the
+step normalises once, at its end). ``R = R(q_p)`` serves both updates and the bias feedback.
+Tilt and heading variances grow by ``σ_g² dt`` (``σ_g`` = ``gyr_noise``); the bias
+variance by ``σ_b² dt``.
 
 **Roll/pitch update** (a scalar-covariance Kalman filter on the 2-D tilt error, isotropic
 in the horizontal plane so its 2×2 covariance stays ``p_t I``): the specific force is
-taken to the earth frame and low-passed there (``acc_lp_earth_hz``; motion acceleration
+taken to the earth frame (``R f``) and low-passed there (``acc_lp_earth_hz``; motion acceleration
 averages out while the gravity direction does not move), ``u = ā_e / ‖ā_e‖``. The tilt
 error is the rotation that takes ``u`` to up, ``δ = u × e_z = (u_y, −u_x, 0)`` (its norm is
 the sine of the tilt error). The measurement variance rises when the accelerometer norm
 leaves ``g``::
 
     d = | ‖a‖ − g |,   R_t = σ_a²/dt · (1 + G_a · s(k_a (d − d_a))),   s(z) = ½ + ½ z/(1 + |z|)
-    K = p_t / (p_t + R_t),   q ← exp(K δ) ⊗ q,   p_t ← (1 − K) p_t
+    K = p_t / (p_t + R_t),   θ_t = K δ,   p_t ← (1 − K) p_t
 
-**Yaw update** (scalar Kalman filter on the heading error): ``m_e = R(q) m``; the heading
+**Yaw update** (scalar Kalman filter on the heading error): ``m_e = R m + θ_t × R m``
+(the field after the tilt correction, to first order in the per-sample angle); the heading
 error is the rotation about up that turns the horizontal field onto north (+y),
 ``δψ = m_e,x / ‖(m_e,x, m_e,y)‖``. Magnetic disturbance is detected from the norm and the
 dip: ``r_n = |‖m‖/n_ref − 1|``, ``r_d = |sin dip − s_ref|`` with ``sin dip = −m_e,z/‖m‖``::
@@ -34,10 +38,12 @@ dip: ``r_n = |‖m‖/n_ref − 1|``, ``r_d = |sin dip − s_ref|`` with ``sin d
 and the references ``n_ref``, ``s_ref`` follow undisturbed readings with time constant
 ``mag_ref_tau``.
 
+**Correction**: both updates are applied in one product from the propagated attitude,
+``q ← normalize(exp(θ) ⊗ q_p)`` with ``θ = (θ_t,x, θ_t,y, K_ψ δψ)``.
+
 **Gyro bias** (the paper's future work): at rest (weight ``w`` ∈ [0, 1] from ‖ω − b‖ and
 ``d``, each through a cubic step that is exactly 0 beyond 1.1× its threshold), a scalar Kalman update towards the measured rate, gain ``w p_b / (p_b + σ_r²/dt)``;
-in motion, an integral term ``b ← b − k_b R(q)ᵀ θ`` from the corrections ``θ`` applied by
-the two updates above.
+in motion, an integral term ``b ← b − k_b Rᵀ θ`` from the correction ``θ``.
 
 **Coarse alignment**: until ``align_settle_s + align_avg_s`` seconds have passed, the
 corrected accelerometer (and magnetometer) are averaged over the last ``align_avg_s``
@@ -56,7 +62,7 @@ from acs_jax.calibration.model import Calibration, Correction, correct, prepare
 from acs_jax.filter.alignment import align_quat
 from acs_jax.filter.inputs import Inputs
 from acs_jax.filter.params import FilterParams
-from acs_jax.rotation import quat_exp_small, quat_mul, quat_normalize, quat_rotate, quat_rotate_inv
+from acs_jax.rotation import quat_exp_small, quat_mul, quat_normalize, quat_rotate
 
 __all__ = ["State", "Output", "Coeffs", "coefficients", "init", "step"]
 
@@ -189,6 +195,52 @@ def coefficients(params: FilterParams, dt) -> Coeffs:
                   _alpha(p.acc_lp_earth_hz, dt), inv_dt.astype(dt.dtype), jnp.clip(dt / p.mag_ref_tau, 0.0, 1.0))
 
 
+def _norm3(v):
+    """``‖v‖`` of a 3-vector, written out (no reduction op: it fuses better in XLA)."""
+    return jnp.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2] + 1e-12)
+
+
+def _limit_angle(r):
+    """``r`` scaled down to at most 1 rad (``r / ‖r‖`` where ``‖r‖² > 1``).
+
+    A no-op for any real sensor (1 rad per sample is 57 °/s at 1 Hz sampling, 5700 °/s at
+    100 Hz); it keeps the Taylor exponential, and so the unnormalised propagated attitude,
+    bounded for absurd inputs (saturated gyro times a huge ``dt``).
+    """
+    a2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2]
+    big = a2 > 1.0
+    return r * jnp.where(big, 1.0 / jnp.sqrt(jnp.where(big, a2, 1.0)), 1.0)
+
+
+def _matrix(q):
+    """Rows of ``R(q)`` (body → ENU) as three 3-vectors; ``q`` need not be exactly unit
+    (the propagated quaternion is within 1e-9 of it)."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    xx, yy, zz = x * x, y * y, z * z
+    xy, xz, yz = x * y, x * z, y * z
+    wx, wy, wz = w * x, w * y, w * z
+    return (jnp.stack([1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)]),
+            jnp.stack([2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)]),
+            jnp.stack([2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)]))
+
+
+def _mv(rot, v):
+    """``R v`` for ``rot`` from :func:`_matrix`."""
+    return jnp.stack([r[0] * v[0] + r[1] * v[1] + r[2] * v[2] for r in rot])
+
+
+def _mtv(rot, v):
+    """``Rᵀ v`` for ``rot`` from :func:`_matrix`."""
+    r0, r1, r2 = rot
+    return jnp.stack([r0[i] * v[0] + r1[i] * v[1] + r2[i] * v[2] for i in range(3)])
+
+
+def _tilt(tx, ty, v):
+    """``v + θ × v`` for the horizontal tilt correction ``θ = (tx, ty, 0)``: an earth-frame
+    vector seen after the correction, to first order in the (per-sample, < 1e-2 rad) angle."""
+    return jnp.stack([v[0] + ty * v[2], v[1] - tx * v[2], v[2] + tx * v[1] - ty * v[0]])
+
+
 def _mag_refs(q, m):
     """Field norm (µT) and sin(dip) of ``m`` seen through attitude ``q``."""
     me = quat_rotate(q, m)
@@ -207,14 +259,19 @@ def step(
 ) -> tuple[State, Output]:
     """Advance the filter by one sample (see the module docstring for the maths).
 
+    ``coeffs`` (from :func:`coefficients` of the saturated ``dt``) promises that ``sample``
+    is already saturated (:func:`_saturate`), as the scan drivers do for a whole chunk.
     ``aligned=True`` (static) promises that ``state`` has finished coarse alignment: the
     alignment branch is then not computed at all (same result, less work; batch kernels
     switch to it once every state is aligned).
     """
     p = params
-    sample = _saturate(sample)
+    if coeffs is None:
+        sample = _saturate(sample)
+        c = coefficients(p, sample.dt)
+    else:  # the caller saturated the inputs when it computed the coefficients
+        c = coeffs
     dt = sample.dt
-    c = coefficients(p, dt) if coeffs is None else coeffs
     corr = None if calib is None else (calib if isinstance(calib, Correction) else prepare(calib))
 
     # ---- low-pass (first sample initialises the filters) -----------------------------
@@ -249,35 +306,36 @@ def step(
         m_mean = jnp.where(have, align_mag * inv_n, mag)
         q_align = align_quat(a_mean, m_mean if use_mag else None)
 
-    # ---- propagation ----------------------------------------------------------------------
+    # ---- propagation (q_p is left unnormalised: one normalisation per step, at the end) ---
     omega = gyr - state.bias
-    q = quat_normalize(quat_mul(state.q, quat_exp_small(omega * dt)))
+    q_p = quat_mul(state.q, quat_exp_small(_limit_angle(omega * dt)))
+    # materialise q_p and R(q_p) once: XLA would otherwise recompute them inside every
+    # consumer fusion (measured on CPU: 1.7x slower kernel); a no-op for the values and gradients
+    q_p, rot = jax.lax.optimization_barrier((q_p, _matrix(q_p)))
     gq = p.gyr_noise**2 * dt
     p_tilt = state.p_tilt + gq
     p_yaw = state.p_yaw + gq
     p_bias = state.p_bias + p.bias_noise**2 * dt
 
     # ---- roll/pitch Kalman update --------------------------------------------------------
-    acc_norm = jnp.sqrt(jnp.sum(acc * acc) + 1e-12)
+    acc_norm = _norm3(acc)
     dev = jnp.abs(acc_norm - p.gravity)
-    f_e = quat_rotate(q, acc)
+    f_e = _mv(rot, acc)
     acc_earth = state.acc_earth + c.a_earth * (f_e - state.acc_earth)
-    u = acc_earth / jnp.sqrt(jnp.sum(acc_earth * acc_earth) + 1e-12)
-    delta_t = jnp.stack([u[1], -u[0], jnp.zeros_like(u[0])])
+    inv_e = 1.0 / _norm3(acc_earth)
     acc_gate = smooth_step(p.acc_gate_sharpness * (dev - p.acc_gate_threshold))
     r_t = p.acc_noise**2 * c.inv_dt * (1.0 + p.acc_gate_gain * acc_gate)
     k_t = p_tilt / (p_tilt + r_t)
-    theta_t = k_t * delta_t
-    q = quat_normalize(quat_mul(quat_exp_small(theta_t), q))
+    tx = k_t * (acc_earth[1] * inv_e)
+    ty = -k_t * (acc_earth[0] * inv_e)
     p_tilt = (1.0 - k_t) * p_tilt
-    acc_earth = acc_earth + jnp.cross(theta_t, acc_earth)
+    acc_earth = _tilt(tx, ty, acc_earth)
 
     # ---- yaw Kalman update ----------------------------------------------------------------
     if use_mag:
-        m_e = quat_rotate(q, mag)
-        h = jnp.sqrt(m_e[0] ** 2 + m_e[1] ** 2 + 1e-12)
-        delta_y = m_e[0] / h
-        m_norm = jnp.sqrt(jnp.sum(mag * mag) + 1e-12)
+        m_e = _tilt(tx, ty, _mv(rot, mag))
+        delta_y = m_e[0] / jnp.sqrt(m_e[0] * m_e[0] + m_e[1] * m_e[1] + 1e-12)
+        m_norm = _norm3(mag)
         sdip = -m_e[2] / m_norm
         unset = state.mag_norm_ref <= 0.0  # started from q0: take the first reading as reference
         n_ref0 = jnp.where(unset, m_norm, state.mag_norm_ref)
@@ -289,26 +347,28 @@ def step(
         mag_gate = g_n + g_d
         r_y = p.mag_noise**2 * c.inv_dt * (1.0 + p.mag_gate_gain * mag_gate)
         k_y = p_yaw / (p_yaw + r_y)
-        theta_y = k_y * delta_y
-        q = quat_normalize(quat_mul(quat_exp_small(jnp.stack([jnp.zeros_like(theta_y), jnp.zeros_like(theta_y), theta_y])), q))
+        tz = k_y * delta_y
         p_yaw = (1.0 - k_y) * p_yaw
         gam = c.gam * (1.0 - 0.5 * mag_gate)
         mag_norm_ref = n_ref0 + gam * (m_norm - n_ref0)
         mag_dip_ref = s_ref0 + gam * (sdip - s_ref0)
     else:
-        theta_y = jnp.zeros_like(k_t)
+        tz = jnp.zeros_like(k_t)
         mag_gate = jnp.zeros_like(k_t)
         mag_norm_ref, mag_dip_ref = state.mag_norm_ref, state.mag_dip_ref
 
+    # ---- both corrections in one product, then the step's only normalisation ----------
+    theta = jnp.stack([tx, ty, tz])
+    q = quat_normalize(quat_mul(quat_exp_small(theta), q_p))
+
     # ---- gyro bias ----------------------------------------------------------------------
-    w_norm = jnp.sqrt(jnp.sum(omega * omega) + 1e-12)
+    w_norm = _norm3(omega)
     rest = hermite_step(_REST_SHARPNESS * (1.0 - w_norm / p.rest_gyr_threshold)) * hermite_step(
         _REST_SHARPNESS * (1.0 - dev / p.rest_acc_threshold)
     )
     r_b = p.bias_rest_noise**2 * c.inv_dt
     k_b = rest * p_bias / (p_bias + r_b)
-    theta_all = theta_t + jnp.stack([jnp.zeros_like(theta_y), jnp.zeros_like(theta_y), theta_y])
-    bias = state.bias + k_b * (gyr - state.bias) - p.bias_motion_gain * quat_rotate_inv(q, theta_all)
+    bias = state.bias + k_b * (gyr - state.bias) - p.bias_motion_gain * _mtv(rot, theta)
     p_bias = (1.0 - k_b) * p_bias
 
     filtered = State(
