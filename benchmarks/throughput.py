@@ -40,6 +40,8 @@ def parse():
     ap.add_argument("--sweep-sets", type=int, default=None, help="parameter sets of the sweep timing (default: 10000 on GPU, 8 on CPU, 4 quick)")
     ap.add_argument("--cpu-devices", type=int, default=None,
                     help="split the CPU into N XLA devices and shard the batch over them (uses N cores; default 1)")
+    ap.add_argument("--default-xla", action="store_true",
+                    help="CPU: leave XLA's default code generator (no acs_jax.batch.cpu flags) for comparison")
     ap.add_argument("--json", required=True, metavar="OUT", help="write the results here")
     return ap.parse_args()
 
@@ -48,7 +50,12 @@ def main() -> int:
     args = parse()
     if args.device == "cpu":
         os.environ["JAX_PLATFORMS"] = "cpu"
-    if args.cpu_devices:
+    xla_added = []
+    if args.device != "gpu" and not args.default_xla:
+        from acs_jax.batch.cpu import apply_cpu_batch_flags
+
+        xla_added = apply_cpu_batch_flags(args.cpu_devices)
+    elif args.cpu_devices:
         os.environ["XLA_FLAGS"] = os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={args.cpu_devices}"
     from _common import (INPUT_BYTES, REF_BYTES, bandwidth, broad_files, machine, peak_memory, print_table,
                          state_bytes_per_pair, synthetic_chunk, timed)
@@ -68,7 +75,8 @@ def main() -> int:
     t_start = time.perf_counter()
     res: dict = {"machine": machine(), "device": str(dev), "platform": dev.platform, "n_devices": jax.device_count(),
                  "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-                 "command": " ".join(["python"] + sys.argv), "quick": q}
+                 "command": " ".join(["python"] + sys.argv), "quick": q,
+                 "xla_flags": os.environ.get("XLA_FLAGS", ""), "xla_flags_added": xla_added}
 
     # ---- bandwidth -------------------------------------------------------------------
     bw = bandwidth(dev, (1 << 30) if gpu else (1 << 27 if q else 1 << 28))
@@ -83,7 +91,7 @@ def main() -> int:
                    (48000, 21, 256, 1), (48000, 21, 256, 4)] if not q else [(480, 21, 1024, 1), (48000, 21, 256, 1)]
         n_chunks = (1, 16)
     else:
-        configs = [(1, 21, 1024, 1), (16, 21, 1024, 1), (64, 21, 1024, 1)] if q else [(1, 21, 1024, 1), (4, 21, 1024, 1), (16, 21, 1024, 1),
+        configs = [(1, 21, 1024, 1), (16, 21, 1024, 1), (64, 21, 1024, 1), (256, 21, 1024, 1)] if q else [(1, 21, 1024, 1), (4, 21, 1024, 1), (16, 21, 1024, 1),
                                                                  (64, 21, 1024, 1), (16, 21, 1024, 2)]
         n_chunks = (1, 4)
     rows = []

@@ -413,6 +413,9 @@ void acs_init_q(acs_state *s, const float q0[4], int use_mag)
     s->aligned = 1;
 }
 
+/* core.step clips rest_hold to [0, 1] */
+#define REST_HOLD (ACS_REST_HOLD < 0.0f ? 0.0f : (ACS_REST_HOLD > 1.0f ? 1.0f : ACS_REST_HOLD))
+
 /* The filtered branch of core.step (state already aligned), in scalars so that the
  * compiler keeps everything in registers. One rotation matrix, of the propagated
  * (unnormalised) attitude, serves the accelerometer, the magnetometer and the bias
@@ -429,13 +432,21 @@ static void filter_step(acs_state *s, const float *gyr, const float *acc, const 
     float p_tilt, p_yaw, p_bias, dev, r_t, k_t, w_norm, rest, k_b, dw, dx, dy, dz;
     float q[4];
 
-    /* ---- propagation: q_p = q (x) exp_small((w - b) dt), not normalised */
+    /* ---- rest weight (bias update; attitude hold when ACS_REST_HOLD > 0) */
     ox = gx - bx;
     oy = gy - by;
     oz = gz - bz;
-    rx = ox * dt;
-    ry = oy * dt;
-    rz = oz * dt;
+    dev = fabsf(sqrtf(((ax * ax + ay * ay) + az * az) + 1e-12f) - ACS_GRAVITY);
+    w_norm = sqrtf(((ox * ox + oy * oy) + oz * oz) + 1e-12f);
+    rest = hermite_step(ACS_REST_SHARPNESS * (1.0f - w_norm / ACS_REST_GYR_THRESHOLD))
+           * hermite_step(ACS_REST_SHARPNESS * (1.0f - dev / ACS_REST_ACC_THRESHOLD));
+
+    /* ---- propagation: q_p = q (x) exp_small((w - b) h dt), not normalised */
+    w = 1.0f - REST_HOLD * rest;
+    w = w * dt;
+    rx = ox * w;
+    ry = oy * w;
+    rz = oz * w;
     w = (rx * rx + ry * ry) + rz * rz;
     if (w > 1.0f) { /* core._limit_angle: at most 1 rad per step (never, for real sensors) */
         sc = 1.0f / sqrtf(w);
@@ -473,7 +484,6 @@ static void filter_step(acs_state *s, const float *gyr, const float *acc, const 
     p_bias = s->p_bias + s->c_gb;
 
     /* ---- roll/pitch Kalman update */
-    dev = fabsf(sqrtf(((ax * ax + ay * ay) + az * az) + 1e-12f) - ACS_GRAVITY);
     f0 = (r00 * ax + r01 * ay) + r02 * az;
     f1 = (r10 * ax + r11 * ay) + r12 * az;
     f2 = (r20 * ax + r21 * ay) + r22 * az;
@@ -538,9 +548,6 @@ static void filter_step(acs_state *s, const float *gyr, const float *acc, const 
     quat_normalize(q);
 
     /* ---- gyro bias */
-    w_norm = sqrtf(((ox * ox + oy * oy) + oz * oz) + 1e-12f);
-    rest = hermite_step(ACS_REST_SHARPNESS * (1.0f - w_norm / ACS_REST_GYR_THRESHOLD))
-           * hermite_step(ACS_REST_SHARPNESS * (1.0f - dev / ACS_REST_ACC_THRESHOLD));
     k_b = rest * p_bias / (p_bias + s->c_rb);
     /* R(q_p)^T theta (core._mtv) */
     f0 = (r00 * tx + r10 * ty) + r20 * tz;

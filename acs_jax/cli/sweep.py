@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import glob
 import json
+import os
 import time
 from pathlib import Path
 
@@ -24,7 +25,7 @@ import numpy as np
 
 from acs_jax.cli.main import CLIError
 
-_KEYS = ("recordings", "params", "param", "log", "no_mag", "chunk", "max_pairs", "unroll", "out", "plot")
+_KEYS = ("recordings", "params", "param", "log", "no_mag", "chunk", "max_pairs", "unroll", "cpu_devices", "out", "plot")
 
 
 def register(subparsers) -> None:
@@ -43,6 +44,8 @@ def register(subparsers) -> None:
     p.add_argument("--chunk", type=int, help="time steps per device call (default 4096)")
     p.add_argument("--max-pairs", dest="max_pairs", type=int, help="parameter-set × recording pairs per batched call (default 65536)")
     p.add_argument("--unroll", type=int, help="lax.scan unroll factor (default 1: fastest compile; 2-8 can run faster)")
+    p.add_argument("--cpu-devices", dest="cpu_devices", type=int,
+                   help="on a CPU: shard the parameter sets over N XLA devices, one core each (default: all cores)")
     p.add_argument("--out", metavar="sweep.json", help="JSON output (required)")
     p.add_argument("--plot", metavar="sweep.png", help="plot of the error landscape (1-D curve or 2-D heatmap of mean total RMSE)")
     p.set_defaults(func=main)
@@ -154,7 +157,14 @@ def main(args) -> int:
     if not files:
         raise CLIError(f"no recordings match {' '.join(pats) if pats else '(none given: --recordings)'}")
 
-    from acs_jax.batch import host_batch
+    from acs_jax.batch.cpu import apply_cpu_batch_flags
+
+    n_cpu = int(s.get("cpu_devices") or (os.cpu_count() or 1))
+    apply_cpu_batch_flags(n_cpu)  # before JAX starts; CPU-only flags (a GPU backend ignores them)
+
+    import jax
+
+    from acs_jax.batch import batch_mesh, host_batch
     from acs_jax.batch.sweep import METRICS, axis_values, grid_params, sweep
     from acs_jax.config import load_filter_params
     from acs_jax.filter.params import FilterParams
@@ -177,7 +187,8 @@ def main(args) -> int:
     batch = host_batch(recs)
     t0 = time.perf_counter()
     res = sweep(params, batch, names=tuple(axes), points=points, max_pairs=int(s.get("max_pairs", 1 << 16)),
-                chunk=int(s.get("chunk", 4096)), use_mag=not s.get("no_mag", False), unroll=int(s.get("unroll", 1)))
+                chunk=int(s.get("chunk", 4096)), use_mag=not s.get("no_mag", False), unroll=int(s.get("unroll", 1)),
+                mesh=batch_mesh() if jax.device_count() > 1 else None)
     wall = time.perf_counter() - t0
     key = "inclination" if s.get("no_mag") else "total"
     b = res.best(key)
@@ -186,6 +197,7 @@ def main(args) -> int:
         "grid": {n: axes[n].tolist() for n in axes},
         "log": log,
         "use_mag": not s.get("no_mag", False),
+        "devices": [str(d) for d in jax.devices()],
         "base_params": base.values(),
         "recordings": list(res.recordings),
         "files": files,

@@ -67,7 +67,7 @@ def _derived(p: FilterParams) -> dict:
 _USED_DIRECT = {
     "gravity", "align_settle_s", "acc_gate_threshold", "acc_gate_sharpness", "acc_gate_gain",
     "mag_norm_threshold", "mag_norm_sharpness", "mag_dip_threshold", "mag_dip_sharpness",
-    "mag_gate_gain", "mag_ref_tau", "rest_gyr_threshold", "rest_acc_threshold", "bias_motion_gain",
+    "mag_gate_gain", "mag_ref_tau", "rest_gyr_threshold", "rest_acc_threshold", "rest_hold", "bias_motion_gain",
 }
 
 _DERIVED_DOC = {

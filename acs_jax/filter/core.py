@@ -10,7 +10,8 @@ Notation: ``q`` body→ENU quaternion, ``R(q)`` its matrix, ``dt`` the sample's 
 
 **Low-pass** (per channel, cut-off ``f_c``): ``y ← y + α (x − y)``, ``α = 1 − exp(−2π f_c dt)``.
 
-**Propagation**: ``q_p = q ⊗ exp((ω − b) dt)`` (4th-order Taylor exponential, the angle
+**Propagation**: ``q_p = q ⊗ exp((ω − b) h dt)``, ``h = 1 − rest_hold · w`` with the rest
+weight ``w`` below (``h = 1`` by default) (4th-order Taylor exponential, the angle
 limited to 1 rad per step; ``q_p`` is not normalised: it is within 1e-9 of unit, and the
 step normalises once, at its end). ``R = R(q_p)`` serves both updates and the bias feedback.
 Tilt and heading variances grow by ``σ_g² dt`` (``σ_g`` = ``gyr_noise``); the bias
@@ -308,7 +309,14 @@ def step(
 
     # ---- propagation (q_p is left unnormalised: one normalisation per step, at the end) ---
     omega = gyr - state.bias
-    q_p = quat_mul(state.q, quat_exp_small(_limit_angle(omega * dt)))
+    acc_norm = _norm3(acc)
+    dev = jnp.abs(acc_norm - p.gravity)
+    w_norm = _norm3(omega)
+    rest = hermite_step(_REST_SHARPNESS * (1.0 - w_norm / p.rest_gyr_threshold)) * hermite_step(
+        _REST_SHARPNESS * (1.0 - dev / p.rest_acc_threshold)
+    )
+    hold = 1.0 - jnp.clip(p.rest_hold, 0.0, 1.0) * rest  # 1 unless rest_hold > 0 and at rest
+    q_p = quat_mul(state.q, quat_exp_small(_limit_angle(omega * (hold * dt))))
     # materialise q_p and R(q_p) once: XLA would otherwise recompute them inside every
     # consumer fusion (measured on CPU: 1.7x slower kernel); a no-op for the values and gradients
     q_p, rot = jax.lax.optimization_barrier((q_p, _matrix(q_p)))
@@ -318,8 +326,6 @@ def step(
     p_bias = state.p_bias + p.bias_noise**2 * dt
 
     # ---- roll/pitch Kalman update --------------------------------------------------------
-    acc_norm = _norm3(acc)
-    dev = jnp.abs(acc_norm - p.gravity)
     f_e = _mv(rot, acc)
     acc_earth = state.acc_earth + c.a_earth * (f_e - state.acc_earth)
     inv_e = 1.0 / _norm3(acc_earth)
@@ -362,10 +368,6 @@ def step(
     q = quat_normalize(quat_mul(quat_exp_small(theta), q_p))
 
     # ---- gyro bias ----------------------------------------------------------------------
-    w_norm = _norm3(omega)
-    rest = hermite_step(_REST_SHARPNESS * (1.0 - w_norm / p.rest_gyr_threshold)) * hermite_step(
-        _REST_SHARPNESS * (1.0 - dev / p.rest_acc_threshold)
-    )
     r_b = p.bias_rest_noise**2 * c.inv_dt
     k_b = rest * p_bias / (p_bias + r_b)
     bias = state.bias + k_b * (gyr - state.bias) - p.bias_motion_gain * _mtv(rot, theta)

@@ -40,6 +40,7 @@ FILTER_SPECS = (
     Spec("bias_rest_noise", "rad/s*sqrt(s)", 0.01, "gyro noise density seen by the rest-phase bias update: lower learns bias faster at rest"),
     Spec("rest_gyr_threshold", "rad/s", 0.05, "angular-rate norm below which the sensor counts as at rest (bias update)"),
     Spec("rest_acc_threshold", "m/s^2", 0.3, "| |f| - g | below which the sensor counts as at rest (bias update)"),
+    Spec("rest_hold", "-", 0.0, "fraction of the gyro rate left unintegrated at rest (clipped to [0, 1]; 0 off): 1 holds the attitude while the sensor rests, so gyro noise does not move it; the accelerometer and compass corrections still do", kind="real"),
     Spec("bias_motion_gain", "1/s^2", 1e-4, "integral gain from tilt/heading innovations to the bias during motion"),
     # --- initial uncertainty ------------------------------------------------------------
     Spec("init_tilt_std", "rad", 0.05, "tilt standard deviation right after coarse alignment"),
