@@ -341,7 +341,9 @@ static void update_cache(acs_state *s, uint32_t key, float dt_raw)
     s->c_a_gyr = 1.0f - acs_expf(ACS_LP_GYR_W * dt);
     s->c_a_acc = 1.0f - acs_expf(ACS_LP_ACC_W * dt);
     s->c_a_mag = 1.0f - acs_expf(ACS_LP_MAG_W * dt);
-    s->c_a_earth = 1.0f - acs_expf(ACS_ACC_LP_EARTH_W * dt);
+    s->c_e_h = dt < ACS_ACC_LP_EARTH_HMAX ? dt : ACS_ACC_LP_EARTH_HMAX; /* jnp.minimum */
+    s->c_e_w2 = ACS_ACC_LP_EARTH_W2 * s->c_e_h;
+    s->c_e_z = ACS_ACC_LP_EARTH_Z2 * s->c_e_h;
     inv_dt = dt > 0.0f ? 1.0f / dt : INFINITY; /* dt = 0: R = inf, zero Kalman gain */
     s->c_gq = ACS_GYR_NOISE2 * dt;
     s->c_gb = ACS_BIAS_NOISE2 * dt;
@@ -377,6 +379,9 @@ static void reset(acs_state *s, int use_mag)
     s->acc_earth[0] = 0.0f;
     s->acc_earth[1] = 0.0f;
     s->acc_earth[2] = ACS_GRAVITY;
+    s->acc_earth_rate[0] = 0.0f;
+    s->acc_earth_rate[1] = 0.0f;
+    s->acc_earth_rate[2] = 0.0f;
     s->mag_norm_ref = 0.0f;
     s->mag_dip_ref = 0.0f;
     s->t = 0.0f;
@@ -487,12 +492,16 @@ static void filter_step(acs_state *s, const float *gyr, const float *acc, const 
     f0 = (r00 * ax + r01 * ay) + r02 * az;
     f1 = (r10 * ax + r11 * ay) + r12 * az;
     f2 = (r20 * ax + r21 * ay) + r22 * az;
-    e0 = s->acc_earth[0];
-    e1 = s->acc_earth[1];
-    e2 = s->acc_earth[2];
-    e0 = e0 + s->c_a_earth * (f0 - e0);
-    e1 = e1 + s->c_a_earth * (f1 - e1);
-    e2 = e2 + s->c_a_earth * (f2 - e2);
+    {   /* earth-frame 2nd-order low-pass: v += w2 h (f - e) - 2 zeta w h v; e += h v */
+        float *v = s->acc_earth_rate;
+        const float *e = s->acc_earth;
+        v[0] = v[0] + (s->c_e_w2 * (f0 - e[0]) - s->c_e_z * v[0]);
+        v[1] = v[1] + (s->c_e_w2 * (f1 - e[1]) - s->c_e_z * v[1]);
+        v[2] = v[2] + (s->c_e_w2 * (f2 - e[2]) - s->c_e_z * v[2]);
+        e0 = e[0] + s->c_e_h * v[0];
+        e1 = e[1] + s->c_e_h * v[1];
+        e2 = e[2] + s->c_e_h * v[2];
+    }
     nrm = 1.0f / sqrtf(((e0 * e0 + e1 * e1) + e2 * e2) + 1e-12f);
     r_t = s->c_rt * (1.0f + ACS_ACC_GATE_GAIN * smooth_step(ACS_ACC_GATE_SHARPNESS * (dev - ACS_ACC_GATE_THRESHOLD)));
     k_t = p_tilt / (p_tilt + r_t);
@@ -502,6 +511,13 @@ static void filter_step(acs_state *s, const float *gyr, const float *acc, const 
     s->acc_earth[0] = e0 + ty * e2; /* core._tilt: v + theta_t x v */
     s->acc_earth[1] = e1 - tx * e2;
     s->acc_earth[2] = (e2 + tx * e1) - ty * e0;
+    {
+        float *v = s->acc_earth_rate;
+        const float v0 = v[0], v1 = v[1], v2 = v[2];
+        v[0] = v0 + ty * v2;
+        v[1] = v1 - tx * v2;
+        v[2] = (v2 + tx * v1) - ty * v0;
+    }
 
     /* ---- yaw Kalman update */
     if (s->use_mag) {
@@ -590,6 +606,9 @@ static void align_step(acs_state *s, const float a[3], const float m[3])
             s->p_tilt = ACS_INIT_TILT_VAR;
             s->p_yaw = ACS_INIT_YAW_VAR;
             quat_rotate(s->q, am, s->acc_earth);
+            s->acc_earth_rate[0] = 0.0f;
+            s->acc_earth_rate[1] = 0.0f;
+            s->acc_earth_rate[2] = 0.0f;
             quat_rotate(s->q, mm, me);
             s->mag_norm_ref = norm3_eps(mm);
             s->mag_dip_ref = -me[2] / s->mag_norm_ref;

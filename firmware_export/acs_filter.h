@@ -39,6 +39,7 @@ typedef struct {
     float lp_acc[3];
     float lp_mag[3];
     float acc_earth[3];  /* earth-frame low-passed specific force, m/s^2 */
+    float acc_earth_rate[3]; /* its derivative (2nd-order low-pass state), m/s^3 */
     float mag_norm_ref;  /* reference field norm, uT */
     float mag_dip_ref;   /* reference sin(dip) */
     float t;             /* time since start, s */
@@ -52,7 +53,8 @@ typedef struct {
     /* values that depend on dt only (core.coefficients), recomputed when dt changes */
     uint32_t c_key;                             /* bits of the raw dt they belong to */
     float c_dt;                                 /* dt clipped to [0, DT_MAX] */
-    float c_a_gyr, c_a_acc, c_a_mag, c_a_earth; /* low-pass alphas 1 - exp(-2 pi fc dt) */
+    float c_a_gyr, c_a_acc, c_a_mag;            /* low-pass alphas 1 - exp(-2 pi fc dt) */
+    float c_e_h, c_e_w2, c_e_z;                 /* earth low-pass: h = min(dt, HMAX), w^2 h, 2 zeta w h */
     float c_gq, c_gb;                           /* process noise sigma^2 dt */
     float c_rt, c_ry, c_rb;                     /* measurement noise sigma^2 * inv_dt */
     float c_gam;                                /* clip(dt / mag_ref_tau, 0, 1) */

@@ -98,8 +98,8 @@ def test_external_acceleration_raises_R():
     push = (rec.t > 5) & (rec.t < 7)
     acc[push, 0] += 5.0
     rec = rec.replace(acc=acc)
-    p_strong = P.replace(acc_gate_gain=1000.0, acc_gate_threshold=0.3, acc_gate_sharpness=30.0, acc_lp_earth_hz=5.0)
-    p_off = P.replace(acc_gate_gain=1e-6, acc_lp_earth_hz=5.0)
+    p_strong = P.replace(acc_gate_gain=1000.0, acc_gate_threshold=0.3, acc_gate_sharpness=30.0, acc_lp_earth_hz=5.0, acc_noise=0.005)
+    p_off = P.replace(acc_gate_gain=1e-6, acc_lp_earth_hz=5.0, acc_noise=0.005)
     out_on = run(p_strong, to_inputs(rec), use_mag=False)
     out_off = run(p_off, to_inputs(rec), use_mag=False)
     assert float(np.min(np.asarray(out_on.acc_gate)[push])) > 0.9

@@ -57,7 +57,10 @@ def test_header_constants_are_the_jax_float32_values(exported):
         "GYR_NOISE2": q.gyr_noise ** 2, "ACC_NOISE2": q.acc_noise ** 2, "MAG_NOISE2": q.mag_noise ** 2,
         "BIAS_NOISE2": q.bias_noise ** 2, "BIAS_REST_NOISE2": q.bias_rest_noise ** 2,
         "INIT_TILT_VAR": q.init_tilt_std ** 2, "INIT_YAW_VAR": q.init_yaw_std ** 2,
-        "LP_ACC_W": -core._TWO_PI * q.lp_acc_hz, "ACC_LP_EARTH_W": -core._TWO_PI * q.acc_lp_earth_hz,
+        "LP_ACC_W": -core._TWO_PI * q.lp_acc_hz,
+        "ACC_LP_EARTH_W2": (core._TWO_PI * q.acc_lp_earth_hz) ** 2,
+        "ACC_LP_EARTH_Z2": 2.0 * q.acc_lp_earth_damping * (core._TWO_PI * q.acc_lp_earth_hz),
+        "ACC_LP_EARTH_HMAX": 0.25 / ((core._TWO_PI * q.acc_lp_earth_hz) * (1.0 + q.acc_lp_earth_damping)),
         "ALIGN_END_S": q.align_settle_s + q.align_avg_s})(p)
     for k, v in derived.items():
         assert consts[f"ACS_{k}"].view(np.uint32) == np.float32(v).view(np.uint32), k

@@ -45,12 +45,15 @@ class Constant:
 @jax.jit
 def _derived(p: FilterParams) -> dict:
     two_pi = core._TWO_PI
+    w2, z2, h_max = core.earth_lp_constants(p)
     return {
         "values": {n: p.value(n) for n in p.raw},
         "LP_GYR_W": -two_pi * p.lp_gyr_hz,
         "LP_ACC_W": -two_pi * p.lp_acc_hz,
         "LP_MAG_W": -two_pi * p.lp_mag_hz,
-        "ACC_LP_EARTH_W": -two_pi * p.acc_lp_earth_hz,
+        "ACC_LP_EARTH_W2": w2,
+        "ACC_LP_EARTH_Z2": z2,
+        "ACC_LP_EARTH_HMAX": h_max,
         "ALIGN_END_S": p.align_settle_s + p.align_avg_s,
         "GYR_NOISE2": p.gyr_noise**2,
         "BIAS_NOISE2": p.bias_noise**2,
@@ -74,7 +77,9 @@ _DERIVED_DOC = {
     "LP_GYR_W": ("1/s", "gyro low-pass exponent factor -2*pi*lp_gyr_hz (alpha = 1 - exp(w dt))"),
     "LP_ACC_W": ("1/s", "accelerometer low-pass exponent factor -2*pi*lp_acc_hz"),
     "LP_MAG_W": ("1/s", "magnetometer low-pass exponent factor -2*pi*lp_mag_hz"),
-    "ACC_LP_EARTH_W": ("1/s", "earth-frame specific-force low-pass exponent factor -2*pi*acc_lp_earth_hz"),
+    "ACC_LP_EARTH_W2": ("1/s^2", "earth-frame 2nd-order low-pass omega^2, omega = 2*pi*acc_lp_earth_hz"),
+    "ACC_LP_EARTH_Z2": ("1/s", "earth-frame low-pass 2*damping*omega"),
+    "ACC_LP_EARTH_HMAX": ("s", "largest earth-frame low-pass step 1/(4 omega (1 + damping))"),
     "ALIGN_END_S": ("s", "end of coarse alignment: align_settle_s + align_avg_s"),
     "GYR_NOISE2": ("rad^2/s", "gyr_noise^2: tilt/heading variance added per second"),
     "BIAS_NOISE2": ("rad^2/s^3", "bias_noise^2: bias variance added per second"),

@@ -191,6 +191,7 @@ class StateStruct(ctypes.Structure):
         ("q", ctypes.c_float * 4), ("p_tilt", ctypes.c_float), ("p_yaw", ctypes.c_float),
         ("bias", ctypes.c_float * 3), ("p_bias", ctypes.c_float), ("lp_gyr", ctypes.c_float * 3),
         ("lp_acc", ctypes.c_float * 3), ("lp_mag", ctypes.c_float * 3), ("acc_earth", ctypes.c_float * 3),
+        ("acc_earth_rate", ctypes.c_float * 3),
         ("mag_norm_ref", ctypes.c_float), ("mag_dip_ref", ctypes.c_float), ("t", ctypes.c_float),
         ("align_acc", ctypes.c_float * 3), ("align_mag", ctypes.c_float * 3), ("align_n", ctypes.c_float),
         ("aligned", ctypes.c_ubyte), ("started", ctypes.c_ubyte), ("use_mag", ctypes.c_ubyte),

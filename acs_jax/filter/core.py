@@ -19,8 +19,15 @@ variance by ``σ_b² dt``.
 
 **Roll/pitch update** (a scalar-covariance Kalman filter on the 2-D tilt error, isotropic
 in the horizontal plane so its 2×2 covariance stays ``p_t I``): the specific force is
-taken to the earth frame (``R f``) and low-passed there (``acc_lp_earth_hz``; motion acceleration
-averages out while the gravity direction does not move), ``u = ā_e / ‖ā_e‖``. The tilt
+taken to the earth frame (``R f``) and low-passed there by a 2nd-order filter (cut-off
+``acc_lp_earth_hz`` = ω/2π, damping ``ζ`` = ``acc_lp_earth_damping``; motion acceleration
+averages out while the gravity direction does not move), semi-implicit Euler with step
+``h = min(dt, h_max)``::
+
+    v ← v + h (ω² (R f − ā_e) − 2ζω v),   ā_e ← ā_e + h v
+
+and ``u = ā_e / ‖ā_e‖``. (VQF low-passes in an almost-inertial frame with a 2nd-order
+Butterworth filter, Laidig & Seel 2023; tuned on BROAD this filter prefers ζ ≈ 0.4.) The tilt
 error is the rotation that takes ``u`` to up, ``δ = u × e_z = (u_y, −u_x, 0)`` (its norm is
 the sine of the tilt error). The measurement variance rises when the accelerometer norm
 leaves ``g``::
@@ -38,6 +45,8 @@ dip: ``r_n = |‖m‖/n_ref − 1|``, ``r_d = |sin dip − s_ref|`` with ``sin d
 
 and the references ``n_ref``, ``s_ref`` follow undisturbed readings with time constant
 ``mag_ref_tau``.
+
+After the correction both ``ā_e`` and ``v`` are turned with it (``x ← x + θ_t × x``).
 
 **Correction**: both updates are applied in one product from the propagated attitude,
 ``q ← normalize(exp(θ) ⊗ q_p)`` with ``θ = (θ_t,x, θ_t,y, K_ψ δψ)``.
@@ -98,6 +107,7 @@ class State(eqx.Module):
     lp_acc: Float[Array, "3"]
     lp_mag: Float[Array, "3"]
     acc_earth: Float[Array, "3"]  # earth-frame low-passed specific force, m/s²
+    acc_earth_rate: Float[Array, "3"]  # its time derivative (2nd-order low-pass state), m/s³
     mag_norm_ref: Float[Array, ""]  # reference field norm, µT
     mag_dip_ref: Float[Array, ""]  # reference sin(dip)
     t: Float[Array, ""]  # time since start, s
@@ -136,6 +146,7 @@ def init(params: FilterParams, q0: Float[Array, "4"] | None = None) -> State:
         lp_acc=z3,
         lp_mag=z3,
         acc_earth=jnp.asarray([0.0, 0.0, 1.0], dt_) * params.gravity,
+        acc_earth_rate=z3,
         mag_norm_ref=z,
         mag_dip_ref=z,
         t=z,
@@ -182,9 +193,20 @@ class Coeffs(eqx.Module):
     a_gyr: Float[Array, "..."]  # low-pass α of gyro, accelerometer, magnetometer
     a_acc: Float[Array, "..."]
     a_mag: Float[Array, "..."]
-    a_earth: Float[Array, "..."]  # α of the earth-frame accelerometer low-pass
+    e_h: Float[Array, "..."]  # step of the earth-frame 2nd-order low-pass, min(dt, h_max), s
+    e_w2: Float[Array, "..."]  # ω² h, 1/s
+    e_z: Float[Array, "..."]  # 2 ζ ω h, -
     inv_dt: Float[Array, "..."]  # 1/dt (inf at dt = 0: zero Kalman gain)
     gam: Float[Array, "..."]  # dt / mag_ref_tau clipped to [0, 1]
+
+
+def earth_lp_constants(params: FilterParams):
+    """``(ω², 2ζω, h_max)`` of the earth-frame 2nd-order low-pass (``ω = 2π f_c``, ``ζ`` the
+    damping ratio): the step is limited to ``h_max = 1/(4 ω (1 + ζ))`` so the semi-implicit
+    Euler update stays stable for any ``dt`` (a no-op below 0.5 s at the default cut-off)."""
+    om = _TWO_PI * params.acc_lp_earth_hz
+    zeta = params.acc_lp_earth_damping
+    return om * om, 2.0 * zeta * om, 0.25 / (om * (1.0 + zeta))
 
 
 def coefficients(params: FilterParams, dt) -> Coeffs:
@@ -192,8 +214,10 @@ def coefficients(params: FilterParams, dt) -> Coeffs:
     p = params
     dt = jnp.asarray(dt)
     inv_dt = jnp.where(dt > 0, 1.0 / jnp.where(dt > 0, dt, 1.0), jnp.inf)
+    w2, z2, h_max = earth_lp_constants(p)
+    h = jnp.minimum(dt, h_max)
     return Coeffs(_alpha(p.lp_gyr_hz, dt), _alpha(p.lp_acc_hz, dt), _alpha(p.lp_mag_hz, dt),
-                  _alpha(p.acc_lp_earth_hz, dt), inv_dt.astype(dt.dtype), jnp.clip(dt / p.mag_ref_tau, 0.0, 1.0))
+                  h, w2 * h, z2 * h, inv_dt.astype(dt.dtype), jnp.clip(dt / p.mag_ref_tau, 0.0, 1.0))
 
 
 def _norm3(v):
@@ -327,7 +351,8 @@ def step(
 
     # ---- roll/pitch Kalman update --------------------------------------------------------
     f_e = _mv(rot, acc)
-    acc_earth = state.acc_earth + c.a_earth * (f_e - state.acc_earth)
+    v_e = state.acc_earth_rate + (c.e_w2 * (f_e - state.acc_earth) - c.e_z * state.acc_earth_rate)
+    acc_earth = state.acc_earth + c.e_h * v_e
     inv_e = 1.0 / _norm3(acc_earth)
     acc_gate = smooth_step(p.acc_gate_sharpness * (dev - p.acc_gate_threshold))
     r_t = p.acc_noise**2 * c.inv_dt * (1.0 + p.acc_gate_gain * acc_gate)
@@ -336,6 +361,7 @@ def step(
     ty = -k_t * (acc_earth[0] * inv_e)
     p_tilt = (1.0 - k_t) * p_tilt
     acc_earth = _tilt(tx, ty, acc_earth)
+    v_e = _tilt(tx, ty, v_e)
 
     # ---- yaw Kalman update ----------------------------------------------------------------
     if use_mag:
@@ -375,7 +401,7 @@ def step(
 
     filtered = State(
         q=q, p_tilt=p_tilt, p_yaw=p_yaw, bias=bias, p_bias=p_bias,
-        lp_gyr=lp_gyr, lp_acc=lp_acc, lp_mag=lp_mag, acc_earth=acc_earth,
+        lp_gyr=lp_gyr, lp_acc=lp_acc, lp_mag=lp_mag, acc_earth=acc_earth, acc_earth_rate=v_e,
         mag_norm_ref=mag_norm_ref, mag_dip_ref=mag_dip_ref, t=t_new,
         align_acc=state.align_acc, align_mag=state.align_mag, align_n=state.align_n,
         aligned=state.aligned, started=jnp.asarray(True),
@@ -389,13 +415,13 @@ def step(
         just_aligned = State(
             q=q_align, p_tilt=p.init_tilt_std**2, p_yaw=p.init_yaw_std**2, bias=state.bias,
             p_bias=state.p_bias, lp_gyr=lp_gyr, lp_acc=lp_acc, lp_mag=lp_mag,
-            acc_earth=quat_rotate(q_align, a_mean), mag_norm_ref=n_ref, mag_dip_ref=s_ref, t=t_new,
+            acc_earth=quat_rotate(q_align, a_mean), acc_earth_rate=jnp.zeros_like(a_mean), mag_norm_ref=n_ref, mag_dip_ref=s_ref, t=t_new,
             align_acc=align_acc, align_mag=align_mag, align_n=align_n,
             aligned=jnp.asarray(True), started=jnp.asarray(True),
         )
         aligning = State(
             q=q_align, p_tilt=state.p_tilt, p_yaw=state.p_yaw, bias=state.bias, p_bias=state.p_bias,
-            lp_gyr=lp_gyr, lp_acc=lp_acc, lp_mag=lp_mag, acc_earth=state.acc_earth,
+            lp_gyr=lp_gyr, lp_acc=lp_acc, lp_mag=lp_mag, acc_earth=state.acc_earth, acc_earth_rate=state.acc_earth_rate,
             mag_norm_ref=state.mag_norm_ref, mag_dip_ref=state.mag_dip_ref, t=t_new,
             align_acc=align_acc, align_mag=align_mag, align_n=align_n,
             aligned=jnp.asarray(False), started=jnp.asarray(True),

@@ -3,6 +3,12 @@
 Noise figures are *densities*, so the filter behaves the same at any sample rate:
 a process noise density ``σ`` adds ``σ² dt`` of variance per step, and a measurement
 noise density ``σ`` gives the per-sample measurement variance ``R = σ² / dt``.
+
+Defaults: untuned, but not blind. ``acc_noise``, ``acc_lp_earth_hz`` and
+``acc_lp_earth_damping`` come from a 27-point ``acs-jax sweep`` on the 21 BROAD trials (9D
+total RMSE; the chosen point is a round value next to the grid's best), the others from a
+coarse manual scan of a handful of values on BROAD. ``configs/tuned_broad*.toml`` are the
+gradient-tuned sets.
 """
 
 from __future__ import annotations
@@ -22,8 +28,9 @@ FILTER_SPECS = (
     Spec("align_avg_s", "s", 0.2, "static period averaged for coarse alignment (paper: 10 samples at 50 Hz = 0.2 s): longer averages noise, needs longer rest"),
     # --- roll/pitch Kalman filter -------------------------------------------------------
     Spec("gyr_noise", "rad/s/sqrt(Hz)", 0.004, "gyro noise density driving tilt and heading process noise: higher trusts the gyro less"),
-    Spec("acc_noise", "rad*sqrt(s)", 0.005, "accelerometer tilt measurement noise density: higher trusts gravity less (slower tilt correction)"),
-    Spec("acc_lp_earth_hz", "Hz", 0.1, "low-pass of the specific force in the earth frame before the tilt update: lower rejects motion acceleration, slows correction"),
+    Spec("acc_noise", "rad*sqrt(s)", 5e-5, "accelerometer tilt measurement noise density: higher trusts gravity less (slower tilt correction)"),
+    Spec("acc_lp_earth_hz", "Hz", 0.075, "low-pass of the specific force in the earth frame before the tilt update: lower rejects motion acceleration, slows correction"),
+    Spec("acc_lp_earth_damping", "-", 0.4, "damping ratio of the 2nd-order earth-frame low-pass: lower passes slow tilt changes faster but rings (0.707: Butterworth)"),
     Spec("acc_gate_threshold", "m/s^2", 1.0, "| |f| - g | above which R of the tilt update rises: lower rejects more external acceleration"),
     Spec("acc_gate_sharpness", "1/(m/s^2)", 4.0, "sharpness of the R rise around the threshold: higher is closer to a hard switch"),
     Spec("acc_gate_gain", "-", 3.0, "factor by which R of the tilt update rises beyond the threshold"),
