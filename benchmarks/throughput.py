@@ -174,17 +174,17 @@ def main() -> int:
                         "samples_per_s": batch.n_samples / t, "truncated_to": QUICK_LEN if q else None}
         n_sets = args.sweep_sets or (10000 if gpu else 16)  # 16 = P of a compiled CPU config
         grid, _ = grid_params(p, {"acc_noise": np.geomspace(0.005, 0.5, n_sets)})
-        max_pairs = (1 << 18) if gpu else configs[1][0] * batch.R
+        max_pairs = (1 << 18) if gpu else n_sets * batch.R  # CPU: all sets × trials in one batch
         def run_sweep():
             return sweep(grid, batch, names=("acc_noise",), max_pairs=max_pairs, chunk=chunk, unroll=1, mesh=mesh, progress=False)
 
         t0 = time.perf_counter()
         r = run_sweep()
         ts_first = ts = time.perf_counter() - t0
-        if gpu:  # the first call compiled the (sets × trials) kernel: time a second, warm one
-            t0 = time.perf_counter()
-            r = run_sweep()
-            ts = time.perf_counter() - t0
+        # the first call compiled the (sets × trials) kernel: time a second, warm one
+        t0 = time.perf_counter()
+        r = run_sweep()
+        ts = time.perf_counter() - t0
         res["sweep"] = {"sets": n_sets, "trials": batch.R, "samples": batch.n_samples * n_sets,
                         "padded_samples": batch.T * batch.R * n_sets, "wall_s": ts,
                         "samples_per_s": batch.n_samples * n_sets / ts, "first_call_wall_s": ts_first,
