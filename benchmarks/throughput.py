@@ -5,6 +5,8 @@ Measures, on one device (CPU or GPU):
 * the chunk kernel (filter + BROAD metric reduced in the scan) over P parameter sets ×
   R recordings × T samples, device-resident synthetic inputs: samples/s vs batch size
   B = P·R, chunk length, ``unroll`` and T (number of chunks streamed);
+* the filter alone at the best configuration (``chunk_quat``: every attitude written, no
+  metric — the same work VQF's ``updateBatch`` does);
 * the 21 BROAD trials end to end (host batch → device chunks → metric), P = 1;
 * a sweep (``--sweep-sets`` parameter sets × the BROAD trials);
 * peak memory (device memory stats on GPU, process RSS on CPU);
@@ -147,6 +149,34 @@ def main() -> int:
     res["samples_per_s"] = best["samples_per_s"]
     res["best_config"] = {k: best[k] for k in ("P", "R", "B", "chunk", "unroll", "T")}
 
+    # ---- filter only (like VQF's updateBatch: attitudes out, no metric), best config -------
+    from acs_jax.batch.kernel import chunk_quat
+
+    P, R, Tc, unroll = best["P"], best["R"], best["chunk"], best["unroll"]
+    params, state, inp, ref = synthetic_chunk(P, R, Tc)
+    if mesh is not None:
+        from acs_jax.batch import shard
+
+        params = jax.tree.map(lambda a: shard.put(np.asarray(a), mesh, 0), params)
+        state = jax.tree.map(lambda a: shard.put(np.asarray(a), mesh, 0), state)
+    state, _ = chunk_metric(params, state, inp, ref, unroll=unroll)  # align every pair
+    state, qs = chunk_quat(params, state, inp, unroll=unroll, aligned=True)
+    qs.block_until_ready()
+    box = [state]
+
+    def go_q():
+        st = box[0]
+        for _ in range(4):
+            st, qs = chunk_quat(params, st, inp, unroll=unroll, aligned=True)
+        qs.block_until_ready()
+        box[0] = st
+
+    t = timed(go_q, repeat=2 if gpu else 5)
+    res["filter_only_samples_per_s"] = P * R * Tc * 4 / t
+    res["filter_only_config"] = {"P": P, "R": R, "B": P * R, "chunk": Tc, "unroll": unroll, "T": Tc * 4,
+                                 "note": "chunk_quat: (T, P, R, 4) attitudes written, no metric (as VQF's updateBatch)"}
+    print(f"  filter only (chunk_quat) P={P} R={R}: {res['filter_only_samples_per_s']:.3g} samples/s", file=sys.stderr)
+
     # ---- bandwidth floor ----------------------------------------------------------------
     io = INPUT_BYTES + REF_BYTES
     per_b = io / best["P"]  # the inputs of R recordings are shared by P parameter sets
@@ -232,6 +262,7 @@ def main() -> int:
     res["naive_jax"] = naive_jax(np, jax, gpu, q)
     res["naive_jax_samples_per_s"] = max(r["samples_per_s"] for r in res["naive_jax"])
     res["ratio_vs_vqf"] = res["samples_per_s"] / res["vqf_samples_per_s"]
+    res["filter_only_ratio_vs_vqf"] = res["filter_only_samples_per_s"] / res["vqf_samples_per_s"]
     if "broad" in res:
         res["broad_ratio_vs_vqf"] = res["broad"]["samples_per_s"] / res["vqf_samples_per_s"]
     res.update(peak_memory(dev))
@@ -239,7 +270,8 @@ def main() -> int:
 
     print_table(rows, ["P", "R", "B", "chunk", "unroll", "T", "compile_s", "samples_per_s"])
     print()
-    for k in ("samples_per_s", "vqf_samples_per_s", "fusion_samples_per_s", "naive_jax_samples_per_s", "ratio_vs_vqf",
+    for k in ("samples_per_s", "filter_only_samples_per_s", "vqf_samples_per_s", "fusion_samples_per_s",
+              "naive_jax_samples_per_s", "ratio_vs_vqf", "filter_only_ratio_vs_vqf",
               "bandwidth_bytes_per_s", "floor_samples_per_s_io", "fraction_of_floor_io", "floor_samples_per_s_with_state",
               "fraction_of_floor_with_state", "device_peak_bytes", "host_rss_peak_bytes", "total_wall_s"):
         if res.get(k) is not None:
