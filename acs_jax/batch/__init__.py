@@ -6,6 +6,7 @@ reduced on the fly, sharded over devices (see the modules' docstrings).
 * :mod:`acs_jax.batch.stream` — :func:`run_grid`, :func:`run_quats` (chunked drivers)
 * :mod:`acs_jax.batch.sweep` — parameter grids and sweeps returning the BROAD metric
 * :mod:`acs_jax.batch.shard` — meshes, device placement, ``jax.distributed``
+* :mod:`acs_jax.batch.cpu` — XLA flags for CPU batch runs (code generator, one device per core)
 """
 
 from acs_jax.batch.data import HostBatch, Reference, host_batch
