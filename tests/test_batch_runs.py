@@ -87,3 +87,24 @@ def test_sweep_pairs_equal_direct(recs, params, sweep_grid):
             assert g.n[i, j] == r.eval_mask.sum()
     # the two parameter sets really give different answers
     assert np.abs(g.rmse_deg[0] - g.rmse_deg[1]).max() > 1e-3
+
+
+def test_kernel_metric_angles_equal_the_exact_ones():
+    """The batch kernels' polynomial atan2 against jnp.arctan2 (acs_jax.metrics.error_angles),
+    float32, over random attitude pairs from near-equal to 180° apart."""
+    from acs_jax.batch.kernel import atan2_nonneg, fast_error_angles
+    from acs_jax.metrics import error_angles
+
+    rng = np.random.default_rng(7)
+    qa = rng.normal(size=(20000, 4)).astype(np.float32)
+    qb = (qa + rng.normal(scale=rng.choice([1e-4, 1e-2, 1.0], size=(20000, 1)), size=(20000, 4))).astype(np.float32)
+    qa /= np.linalg.norm(qa, axis=1, keepdims=True)
+    qb /= np.linalg.norm(qb, axis=1, keepdims=True)
+    qb[:100] = qa[:100]  # zero error
+    qb[100:200] = np.array([0, 1, 0, 0], np.float32)  # large errors, up to 180°
+    for fast, exact in zip(fast_error_angles(jnp.asarray(qa), jnp.asarray(qb)), error_angles(jnp.asarray(qa), jnp.asarray(qb))):
+        np.testing.assert_allclose(np.asarray(fast), np.asarray(exact), atol=1e-6, rtol=0)
+    y = jnp.asarray(rng.uniform(0, 5, 10000).astype(np.float32))
+    x = jnp.asarray(rng.uniform(0, 5, 10000).astype(np.float32))
+    np.testing.assert_allclose(np.asarray(atan2_nonneg(y, x)), np.arctan2(np.asarray(y), np.asarray(x)), atol=3e-7, rtol=0)
+    assert float(atan2_nonneg(jnp.float32(0.0), jnp.float32(0.0))) == 0.0
