@@ -17,18 +17,43 @@ import numpy as np
 
 from acs_jax.rotation import quat_conj, quat_mul, safe_atan2, safe_norm
 
-__all__ = ["error_angles", "rmse_deg", "broad_rmse"]
+__all__ = ["error_angles", "atan2_nonneg", "rmse_deg", "broad_rmse"]
+
+# atan(t) on [0, 1] as t·P(t²), P of degree 8: a least-squares fit on 2001 Chebyshev nodes
+# (numpy, float64); |error| < 6.3e-9 rad before float32 rounding. XLA's arctan2 costs
+# 9.8 ns per element on the 2-core CPU, this 1.7 ns; the batch kernels' metric needs three
+# per sample.
+_ATAN_COEFFS = (0.999999905523, -0.333326577136, 0.199865352045, -0.141643170589, 0.105072591762,
+                -0.072478246165, 0.039898081777, -0.014457784200, 0.002468015952)
 
 
-def error_angles(q_est, q_ref):
-    """``(total, heading, inclination)`` error angles in rad, each of shape ``(...)``."""
+def atan2_nonneg(y, x):
+    """``atan2(y, x)`` for ``y, x ≥ 0`` (rad, in [0, π/2]) by the polynomial above, with
+    ``atan2(0, 0) = 0`` (as :func:`acs_jax.rotation.safe_atan2`); within 3e-7 rad of
+    ``jnp.arctan2`` in float32 (``tests/test_batch_runs.py``)."""
+    hi = jnp.maximum(y, x)
+    lo = jnp.minimum(y, x)
+    t = lo / jnp.where(hi > 0, hi, 1.0)
+    t2 = t * t
+    p = _ATAN_COEFFS[-1]
+    for c in _ATAN_COEFFS[-2::-1]:
+        p = p * t2 + c
+    a = p * t
+    return jnp.where(y > x, 0.5 * jnp.pi - a, a)
+
+
+def error_angles(q_est, q_ref, atan2=safe_atan2):
+    """``(total, heading, inclination)`` error angles in rad, each of shape ``(...)``.
+
+    ``atan2`` is only ever called with non-negative arguments; the batch kernels pass
+    :func:`atan2_nonneg` (faster, within 3e-7 rad)."""
     e = quat_mul(q_est, quat_conj(q_ref))
     w, x, y, z = e[..., 0], e[..., 1], e[..., 2], e[..., 3]
     aw = jnp.abs(w)
-    total = 2.0 * safe_atan2(safe_norm(e[..., 1:]), aw)
-    heading = 2.0 * safe_atan2(jnp.abs(z), aw)
+    total = 2.0 * atan2(safe_norm(e[..., 1:]), aw)
+    heading = 2.0 * atan2(jnp.abs(z), aw)
     # acos(sqrt(w²+z²)) = atan2(sqrt(x²+y²), sqrt(w²+z²))
-    incl = 2.0 * safe_atan2(safe_norm(jnp.stack([x, y], -1)), safe_norm(jnp.stack([w, z], -1)))
+    incl = 2.0 * atan2(safe_norm(jnp.stack([x, y], -1)), safe_norm(jnp.stack([w, z], -1)))
     return total, heading, incl
 
 

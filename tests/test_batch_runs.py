@@ -92,8 +92,7 @@ def test_sweep_pairs_equal_direct(recs, params, sweep_grid):
 def test_kernel_metric_angles_equal_the_exact_ones():
     """The batch kernels' polynomial atan2 against jnp.arctan2 (acs_jax.metrics.error_angles),
     float32, over random attitude pairs from near-equal to 180° apart."""
-    from acs_jax.batch.kernel import atan2_nonneg, fast_error_angles
-    from acs_jax.metrics import error_angles
+    from acs_jax.metrics import atan2_nonneg
 
     rng = np.random.default_rng(7)
     qa = rng.normal(size=(20000, 4)).astype(np.float32)
@@ -102,7 +101,8 @@ def test_kernel_metric_angles_equal_the_exact_ones():
     qb /= np.linalg.norm(qb, axis=1, keepdims=True)
     qb[:100] = qa[:100]  # zero error
     qb[100:200] = np.array([0, 1, 0, 0], np.float32)  # large errors, up to 180°
-    for fast, exact in zip(fast_error_angles(jnp.asarray(qa), jnp.asarray(qb)), error_angles(jnp.asarray(qa), jnp.asarray(qb))):
+    fast_all = error_angles(jnp.asarray(qa), jnp.asarray(qb), atan2=atan2_nonneg)
+    for fast, exact in zip(fast_all, error_angles(jnp.asarray(qa), jnp.asarray(qb))):
         np.testing.assert_allclose(np.asarray(fast), np.asarray(exact), atol=1e-6, rtol=0)
     y = jnp.asarray(rng.uniform(0, 5, 10000).astype(np.float32))
     x = jnp.asarray(rng.uniform(0, 5, 10000).astype(np.float32))

@@ -30,7 +30,7 @@ from acs_jax.batch.data import Reference
 from acs_jax.filter.core import State, _saturate, coefficients, init, step
 from acs_jax.filter.inputs import Inputs
 from acs_jax.filter.params import FilterParams
-from acs_jax.rotation import quat_conj, quat_mul
+from acs_jax.metrics import atan2_nonneg, error_angles
 
 __all__ = ["Sums", "init_grid", "chunk_metric", "chunk_quat", "grid_step"]
 
@@ -67,43 +67,8 @@ def chunk_coeffs(params: FilterParams, inputs: Inputs):
     return inputs, jax.tree.map(lambda a: jnp.moveaxis(a, 0, 1), c)
 
 
-# atan(t) on [0, 1] as t·P(t²), P of degree 8: a least-squares fit on 2001 Chebyshev nodes
-# (numpy, float64); |error| < 6.3e-9 rad before float32 rounding. XLA's arctan2 costs
-# 9.8 ns per element on the 2-core CPU, this 1.7 ns, and the metric needs three per sample.
-_ATAN_COEFFS = (0.999999905523, -0.333326577136, 0.199865352045, -0.141643170589, 0.105072591762,
-                -0.072478246165, 0.039898081777, -0.014457784200, 0.002468015952)
-
-
-def atan2_nonneg(y, x):
-    """``atan2(y, x)`` for ``y, x ≥ 0`` (rad, in [0, π/2]) by the polynomial above, with
-    ``atan2(0, 0) = 0`` (as :func:`acs_jax.rotation.safe_atan2`); within 3e-7 rad of
-    ``jnp.arctan2`` in float32 (``tests/test_batch_runs.py``)."""
-    hi = jnp.maximum(y, x)
-    lo = jnp.minimum(y, x)
-    t = lo / jnp.where(hi > 0, hi, 1.0)
-    t2 = t * t
-    p = _ATAN_COEFFS[-1]
-    for c in _ATAN_COEFFS[-2::-1]:
-        p = p * t2 + c
-    a = p * t
-    return jnp.where(y > x, 0.5 * jnp.pi - a, a)
-
-
-def fast_error_angles(q_est, q_ref):
-    """:func:`acs_jax.metrics.error_angles` (total, heading, inclination; rad) with
-    :func:`atan2_nonneg` in place of ``arctan2`` — the batch kernels' metric."""
-    e = quat_mul(q_est, quat_conj(q_ref))
-    w, x, y, z = e[..., 0], e[..., 1], e[..., 2], e[..., 3]
-    aw = jnp.abs(w)
-    xy2 = x * x + y * y
-    total = 2.0 * atan2_nonneg(jnp.sqrt(xy2 + z * z), aw)
-    heading = 2.0 * atan2_nonneg(jnp.abs(z), aw)
-    incl = 2.0 * atan2_nonneg(jnp.sqrt(xy2), jnp.sqrt(w * w + z * z))
-    return total, heading, incl
-
-
 def _metric_sums(q, ref_q, mask):
-    tot, hd, inc = fast_error_angles(q, ref_q[None])
+    tot, hd, inc = error_angles(q, ref_q[None], atan2=atan2_nonneg)
     e = jnp.stack([tot, hd, inc], axis=-1)
     ok = mask[None] & jnp.isfinite(tot)
     sq = jnp.where(ok[..., None], e * e, 0.0)

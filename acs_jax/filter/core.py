@@ -72,7 +72,7 @@ from acs_jax.calibration.model import Calibration, Correction, correct, prepare
 from acs_jax.filter.alignment import align_quat
 from acs_jax.filter.inputs import Inputs
 from acs_jax.filter.params import FilterParams
-from acs_jax.rotation import quat_exp_small, quat_mul, quat_normalize, quat_rotate
+from acs_jax.rotation import quat_exp_small, quat_mul, quat_normalize, quat_rotate, quat_to_matrix
 
 __all__ = ["State", "Output", "Coeffs", "coefficients", "init", "step"]
 
@@ -237,27 +237,14 @@ def _limit_angle(r):
     return r * jnp.where(big, 1.0 / jnp.sqrt(jnp.where(big, a2, 1.0)), 1.0)
 
 
-def _matrix(q):
-    """Rows of ``R(q)`` (body → ENU) as three 3-vectors; ``q`` need not be exactly unit
-    (the propagated quaternion is within 1e-9 of it)."""
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    xx, yy, zz = x * x, y * y, z * z
-    xy, xz, yz = x * y, x * z, y * z
-    wx, wy, wz = w * x, w * y, w * z
-    return (jnp.stack([1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)]),
-            jnp.stack([2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)]),
-            jnp.stack([2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)]))
-
-
 def _mv(rot, v):
-    """``R v`` for ``rot`` from :func:`_matrix`."""
-    return jnp.stack([r[0] * v[0] + r[1] * v[1] + r[2] * v[2] for r in rot])
+    """``R v`` for a 3×3 ``rot``, written out (no reduction op: it fuses better in XLA)."""
+    return jnp.stack([rot[i, 0] * v[0] + rot[i, 1] * v[1] + rot[i, 2] * v[2] for i in range(3)])
 
 
 def _mtv(rot, v):
-    """``Rᵀ v`` for ``rot`` from :func:`_matrix`."""
-    r0, r1, r2 = rot
-    return jnp.stack([r0[i] * v[0] + r1[i] * v[1] + r2[i] * v[2] for i in range(3)])
+    """``Rᵀ v`` for a 3×3 ``rot``."""
+    return jnp.stack([rot[0, i] * v[0] + rot[1, i] * v[1] + rot[2, i] * v[2] for i in range(3)])
 
 
 def _tilt(tx, ty, v):
@@ -343,7 +330,7 @@ def step(
     q_p = quat_mul(state.q, quat_exp_small(_limit_angle(omega * (hold * dt))))
     # materialise q_p and R(q_p) once: XLA would otherwise recompute them inside every
     # consumer fusion (measured on CPU: 1.7x slower kernel); a no-op for the values and gradients
-    q_p, rot = jax.lax.optimization_barrier((q_p, _matrix(q_p)))
+    q_p, rot = jax.lax.optimization_barrier((q_p, quat_to_matrix(q_p)))  # R(q_p), |q_p| = 1 ± 1e-9
     gq = p.gyr_noise**2 * dt
     p_tilt = state.p_tilt + gq
     p_yaw = state.p_yaw + gq
