@@ -96,16 +96,21 @@ def main() -> int:
         configs = [(1, 21, 1024, 1), (16, 21, 1024, 1), (64, 21, 1024, 1), (256, 21, 1024, 1)] if q else [(1, 21, 1024, 1), (4, 21, 1024, 1), (16, 21, 1024, 1),
                                                                  (64, 21, 1024, 1), (16, 21, 1024, 2)]
         n_chunks = (1, 4)
-    rows = []
-    for P, R, Tc, unroll in configs:
-        if mesh is not None:
-            P = -(-P // mesh.size) * mesh.size  # the sharded parameter-set axis divides evenly
+    def placed_chunk(P, R, Tc):
+        """Synthetic chunk with the parameter-set axis sharded over the mesh (if any)."""
         params, state, inp, ref = synthetic_chunk(P, R, Tc)
         if mesh is not None:
             from acs_jax.batch import shard
 
             params = jax.tree.map(lambda a: shard.put(np.asarray(a), mesh, 0), params)
             state = jax.tree.map(lambda a: shard.put(np.asarray(a), mesh, 0), state)
+        return params, state, inp, ref
+
+    rows = []
+    for P, R, Tc, unroll in configs:
+        if mesh is not None:
+            P = -(-P // mesh.size) * mesh.size  # the sharded parameter-set axis divides evenly
+        params, state, inp, ref = placed_chunk(P, R, Tc)
         t0 = time.perf_counter()
         state, s = chunk_metric(params, state, inp, ref, unroll=unroll)
         s.n.block_until_ready()
@@ -153,12 +158,7 @@ def main() -> int:
     from acs_jax.batch.kernel import chunk_quat
 
     P, R, Tc, unroll = best["P"], best["R"], best["chunk"], best["unroll"]
-    params, state, inp, ref = synthetic_chunk(P, R, Tc)
-    if mesh is not None:
-        from acs_jax.batch import shard
-
-        params = jax.tree.map(lambda a: shard.put(np.asarray(a), mesh, 0), params)
-        state = jax.tree.map(lambda a: shard.put(np.asarray(a), mesh, 0), state)
+    params, state, inp, ref = placed_chunk(P, R, Tc)
     state, _ = chunk_metric(params, state, inp, ref, unroll=unroll)  # align every pair
     state, qs = chunk_quat(params, state, inp, unroll=unroll, aligned=True)
     qs.block_until_ready()

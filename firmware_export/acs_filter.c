@@ -34,35 +34,15 @@
 #define ACS_INLINE
 #endif
 
-/* float <-> bits (C99 TC3 6.5.2.3): integer work, no soft-float call */
-typedef union {
-    float f;
-    uint32_t u;
-} fbits;
-
-static uint32_t bits_of(float x)
-{
-    fbits b;
-    b.f = x;
-    return b.u;
-}
-
-static float from_bits(uint32_t u)
-{
-    fbits b;
-    b.u = u;
-    return b.f;
-}
-
 /* jnp.clip(x, -max, max) for a positive float32 bound given by its bits: on the bits, so
  * that it costs a few integer instructions on every target (NaN maps to +-max). */
 static float clip_sym(float x, uint32_t max_bits)
 {
-    uint32_t u = bits_of(x);
+    uint32_t u = acs_bits_of(x);
     if ((u & 0x7fffffffu) > max_bits) {
         u = (u & 0x80000000u) | max_bits;
     }
-    return from_bits(u);
+    return acs_from_bits(u);
 }
 
 /* a 3-vector clipped to [-max, max] per axis (core._saturate): `in` itself when nothing
@@ -78,15 +58,15 @@ static ACS_INLINE const float *sat3(const float *in, float max, float buf[3])
     }
 #else
     /* soft float: the same test on the bits (|x| <= max <=> (bits & 0x7fffffff) <= bits(max)) */
-    const uint32_t mb = bits_of(max);
-    if ((bits_of(in[0]) & 0x7fffffffu) <= mb && (bits_of(in[1]) & 0x7fffffffu) <= mb
-        && (bits_of(in[2]) & 0x7fffffffu) <= mb) {
+    const uint32_t mb = acs_bits_of(max);
+    if ((acs_bits_of(in[0]) & 0x7fffffffu) <= mb && (acs_bits_of(in[1]) & 0x7fffffffu) <= mb
+        && (acs_bits_of(in[2]) & 0x7fffffffu) <= mb) {
         return in;
     }
 #endif
-    buf[0] = clip_sym(in[0], bits_of(max));
-    buf[1] = clip_sym(in[1], bits_of(max));
-    buf[2] = clip_sym(in[2], bits_of(max));
+    buf[0] = clip_sym(in[0], acs_bits_of(max));
+    buf[1] = clip_sym(in[1], acs_bits_of(max));
+    buf[2] = clip_sym(in[2], acs_bits_of(max));
     return buf;
 }
 
@@ -626,7 +606,7 @@ void acs_update(acs_state *s, const float gyr[3], const float acc[3], const floa
     const float *gi, *ai, *mi, *g, *a, *m;
     const int first = !s->started;
     const int use_mag = s->use_mag && mag;
-    const uint32_t key = bits_of(dt);
+    const uint32_t key = acs_bits_of(dt);
     int i;
 
     /* ---- input saturation (core._saturate): finite inputs never overflow float32 */

@@ -14,31 +14,16 @@
 
 #include <stdint.h>
 
-/* float <-> bits through a union (C99 TC3 6.5.2.3): no library call on soft-float cores */
-typedef union {
-    float f;
-    uint32_t u;
-} fbits;
-
-static float from_bits(uint32_t u)
-{
-    fbits b;
-    b.u = u;
-    return b.f;
-}
-
 /* NaN test on the bits: a float comparison would be a library call without an FPU */
 static int is_nan(float x)
 {
-    fbits b;
-    b.f = x;
-    return (b.u & 0x7fffffffu) > 0x7f800000u;
+    return (acs_bits_of(x) & 0x7fffffffu) > 0x7f800000u;
 }
 
 /* 2^k for -126 <= k <= 127 (a normal float). */
 static float pow2i(int k)
 {
-    return from_bits((uint32_t)(k + 127) << 23);
+    return acs_from_bits((uint32_t)(k + 127) << 23);
 }
 
 static int round_to_int(float x)
@@ -58,7 +43,7 @@ float acs_expf(float x)
         return x;
     }
     if (x > 88.72283f) {
-        return from_bits(0x7f800000u);
+        return acs_from_bits(0x7f800000u);
     }
     if (x < -103.97208f) {
         return 0.0f;

@@ -13,6 +13,28 @@
 #ifndef ACS_MATH_H
 #define ACS_MATH_H
 
+#include <stdint.h>
+
+/* float <-> bits through a union (C99 TC3 6.5.2.3): integer work, no soft-float call */
+typedef union {
+    float f;
+    uint32_t u;
+} acs_fbits;
+
+static inline uint32_t acs_bits_of(float x)
+{
+    acs_fbits b;
+    b.f = x;
+    return b.u;
+}
+
+static inline float acs_from_bits(uint32_t u)
+{
+    acs_fbits b;
+    b.u = u;
+    return b.f;
+}
+
 /* e^x; 0 below -103.9, +inf above 88.72, NaN passes through. */
 float acs_expf(float x);
 
