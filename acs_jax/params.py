@@ -9,6 +9,8 @@ kind         raw → value                    valid set
 ``positive`` ``exp(raw)``                   (0, ∞)
 ``bounded``  ``lo + (hi − lo) σ(raw)``       (lo, hi)
 ``real``     ``raw``                        ℝ
+``count``    ``raw``                        integers ≥ 1 (not differentiable:
+                                            a structural setting, never freed)
 ============ ============================== ===================================
 
 Every field carries a name, a unit, a default and one line saying what it trades off
@@ -43,7 +45,7 @@ class Spec:
     unit: str
     default: float
     doc: str
-    kind: str = "positive"  # "positive" | "bounded" | "real"
+    kind: str = "positive"  # "positive" | "bounded" | "real" | "count"
     lo: float | None = None
     hi: float | None = None
 
@@ -63,6 +65,10 @@ class Spec:
             u = (v - self.lo) / (self.hi - self.lo)
             return math.log(u / (1.0 - u))
         if self.kind == "real":
+            return v
+        if self.kind == "count":
+            if v < 1 or v != int(v) or v > 2**24:
+                raise ValueError(f"parameter {self.name} must be a whole number >= 1, got {value!r}")
             return v
         raise ValueError(f"unknown kind {self.kind!r} of parameter {self.name}")
 
@@ -133,7 +139,10 @@ class ParamSet(eqx.Module):
         for s in self.SPECS:
             v = np.asarray(s.constrain(self.raw[s.name]))
             # float32 values are rounded to 6 significant digits (exp∘log is not exact)
-            out[s.name] = float(f"{float(v):.6g}") if v.dtype == np.float32 else float(v)
+            if s.kind == "count":
+                out[s.name] = int(round(float(v)))
+            else:
+                out[s.name] = float(f"{float(v):.6g}") if v.dtype == np.float32 else float(v)
         return out
 
     def replace(self, **values):

@@ -9,7 +9,11 @@ x-io Fusion's C AHRS and VQF's C++.
   package's compiled C++ loop), all over the same BROAD-like recording.
 * **ARM** (QEMU, see :mod:`acs_jax.export.targets`): instructions per update on each
   target (``-singlestep -d exec,nochain``, marker functions around each call), and
-  ``FusionAhrsUpdate`` compiled with the same flags and counted the same way. CPU load at
+  ``FusionAhrsUpdate`` compiled with the same flags and counted the same way. With
+  ``correct_every`` = N the filter has two kinds of update (propagation only; propagation
+  + correction, every N-th): ``acs_update`` is the mean over 4 whole intervals of a
+  recorded vector (what sets the CPU load), and both kinds are listed; Fusion's figure is
+  its mean over the same number of updates. CPU load at
   100 Hz on the paper's 55 MHz ARM7TDMI = instructions × CPI × 100 / 55e6, given for
   CPI = 1 (the instruction count itself) and CPI = 2 (a typical ARM7TDMI figure for
   load/branch-heavy soft-float code running from flash with one wait state).
@@ -188,7 +192,9 @@ def arm_counts(arr, fusion_dir: Path | None, tmp: Path) -> dict:
     export_firmware(p, fw)
     f = host_filter(p)
     q, _ = f.run(*(arr[k][:1000] for k in ("gyr", "acc", "mag", "temp", "dt")))
-    k0, m = 1000, 11
+    # whole correction intervals: 1 warm-up update + 4 intervals of correct_every updates each
+    ce = int(p.values()["correct_every"])
+    k0, m = 1000, 1 + 4 * max(ce, 4)
     sl = {k: arr[k][k0:k0 + m] for k in ("gyr", "acc", "mag", "temp", "dt")}
     vec = tmp / "vec"
     vec.mkdir()
@@ -202,7 +208,11 @@ def arm_counts(arr, fusion_dir: Path | None, tmp: Path) -> dict:
     for tg in T.TARGETS:
         c = T.count_instructions(T.build_elf(fw, tg, tmp / "b", vector_dir=vec, count=True), tg, tmp)
         cj = T.count_instructions(T.build_elf(fw, tg, tmp / "bj", vector_dir=jit, count=True), tg, tmp)
-        out[tg] = {"acs_update": int(np.median(c[1:])), "acs_update_dt_changes": int(np.median(cj[1:]))}
+        c, cj = np.asarray(c[1:]), np.asarray(cj[1:])
+        # mean over whole intervals (the CPU load); the propagation-only and correction updates apart
+        out[tg] = {"acs_update": int(round(c.mean())), "acs_update_dt_changes": int(round(cj.mean())),
+                   "acs_update_between_corrections": int(np.median(c)), "acs_update_correction": int(c.max()),
+                   "acs_update_dt_changes_correction": int(cj.max()), "correct_every": ce}
     if fusion_dir is not None:
         fvec = tmp / "fvec"
         fvec.mkdir()
@@ -218,8 +228,9 @@ def arm_counts(arr, fusion_dir: Path | None, tmp: Path) -> dict:
                    "--specs=nano.specs", "-T", str(ld), "-Wl,--gc-sections", "-o", str(elf), str(start),
                    str(T.TARGET_SRC / "semihost.c"), str(main), *glob.glob(str(fusion_dir / "*.c")), "-lm"]
             subprocess.run(cmd, check=True, capture_output=True)
-            c = T.count_instructions(elf, tg, tmp)
-            out[tg]["FusionAhrsUpdate"] = int(np.median(c[1:]))
+            c = np.asarray(T.count_instructions(elf, tg, tmp)[1:])
+            out[tg]["FusionAhrsUpdate"] = int(round(c.mean()))
+            out[tg]["FusionAhrsUpdate_max"] = int(c.max())
     return out
 
 
@@ -267,9 +278,14 @@ def main() -> int:
         print(f"  {k:32s} {v / 1e6:8.2f} M samples/s   {1e9 / v:8.1f} ns/update")
     if res["arm_instructions_per_update"]:
         print("instructions per update (QEMU, -O2 -ffp-contract=off):")
-        print(f"  {'target':16s} {'acs_update':>11s} {'(dt changes)':>13s} {'FusionAhrsUpdate':>17s}")
+        print(f"  mean per update over whole correction intervals (correct_every = "
+              f"{next(iter(res['arm_instructions_per_update'].values()))['correct_every']}); "
+              "'between'/'correction': the two kinds of update")
+        print(f"  {'target':16s} {'acs_update':>11s} {'between':>8s} {'correction':>11s} {'(dt changes)':>13s} "
+              f"{'FusionAhrsUpdate':>17s} {'(max)':>6s}")
         for tg, c in res["arm_instructions_per_update"].items():
-            print(f"  {tg:16s} {c['acs_update']:11d} {c['acs_update_dt_changes']:13d} {c.get('FusionAhrsUpdate', float('nan')):17}")
+            print(f"  {tg:16s} {c['acs_update']:11d} {c['acs_update_between_corrections']:8d} {c['acs_update_correction']:11d} "
+                  f"{c['acs_update_dt_changes']:13d} {c.get('FusionAhrsUpdate', float('nan')):17} {c.get('FusionAhrsUpdate_max', float('nan')):6}")
     if arm7:
         print("ARM7TDMI 55 MHz, 100 Hz CPU load: ARM", {k: round(v, 2) for k, v in res["arm7_55MHz_100Hz_cpu_load_percent"].items()},
               "Thumb", {k: round(v, 2) for k, v in res["arm7thumb_55MHz_100Hz_cpu_load_percent"].items()})

@@ -8,7 +8,14 @@
  * zero in the JAX step are left out (x + 0 = x). XLA on an FMA-capable CPU also contracts
  * a*b + c into fused multiply-adds, which the C (built with -ffp-contract=off) does not:
  * the remaining differences are those roundings and the last bits of exp (the low-pass
- * coefficients, computed only when dt changes) and atan2 (roll/pitch/yaw getter only).
+ * coefficients, computed only when dt or the correction interval changes) and atan2
+ * (roll/pitch/yaw getter only).
+ *
+ * Multi-rate (ACS_CORRECT_EVERY = N, core.step): an update between corrections does the
+ * gyro path (saturation, low-pass, calibration, propagation, renormalisation) and adds the
+ * accelerometer to the interval sums; every N-th also runs the accelerometer and
+ * magnetometer paths and the Kalman corrections. Average cost per update = propagation
+ * + correction / N.
  * The step itself has no trigonometry: TRIAD alignment, 4th-order small-angle quaternion
  * exponentials, rational smooth steps for the gates. The only libm function used is sqrtf
  * (correctly rounded on every IEEE 754 target); exp and atan2 come from acs_math.c so that
@@ -309,34 +316,87 @@ static void correct3(const float *minv, const float *b, const float *tb, const f
 
 /* ------------------------------------------------------------------ per-dt cache */
 
-/* core.coefficients (+ the step's other dt-only products), for the clipped dt; keyed by
- * the raw dt's bits, so a repeated dt costs one integer compare and no exp. */
+/* core.coefficients (the gyro low-pass alpha) for the clipped dt; keyed by the raw dt's
+ * bits, so a repeated dt costs one integer compare and no exp. */
 static void update_cache(acs_state *s, uint32_t key, float dt_raw)
 {
     float dt = dt_raw > 0.0f ? dt_raw : 0.0f; /* jnp.clip(dt, 0, DT_MAX) */
-    float g, inv_dt;
     dt = dt < ACS_DT_MAX ? dt : ACS_DT_MAX;
     s->c_key = key;
     s->c_dt = dt;
     s->c_a_gyr = 1.0f - acs_expf(ACS_LP_GYR_W * dt);
-    s->c_a_acc = 1.0f - acs_expf(ACS_LP_ACC_W * dt);
-    s->c_a_mag = 1.0f - acs_expf(ACS_LP_MAG_W * dt);
-    s->c_e_h = dt < ACS_ACC_LP_EARTH_HMAX ? dt : ACS_ACC_LP_EARTH_HMAX; /* jnp.minimum */
-    s->c_e_w2 = ACS_ACC_LP_EARTH_W2 * s->c_e_h;
-    s->c_e_z = ACS_ACC_LP_EARTH_Z2 * s->c_e_h;
-    inv_dt = dt > 0.0f ? 1.0f / dt : INFINITY; /* dt = 0: R = inf, zero Kalman gain */
-    s->c_gq = ACS_GYR_NOISE2 * dt;
-    s->c_gb = ACS_BIAS_NOISE2 * dt;
-    s->c_rt = ACS_ACC_NOISE2 * inv_dt;
-    s->c_ry = ACS_MAG_NOISE2 * inv_dt;
-    s->c_rb = ACS_BIAS_REST_NOISE2 * inv_dt;
-    g = dt / ACS_MAG_REF_TAU;
-    g = g > 0.0f ? g : 0.0f; /* jnp.clip = min(max(g, 0), 1) */
-    s->c_gam = g < 1.0f ? g : 1.0f;
     s->cache_ok = 1;
 }
 
+/* The accelerometer and magnetometer paths of core.step, run on correction samples (and on
+ * every sample while aligning): low-pass at the correction rate (alphas of dt_c, cached by
+ * its bits), then temperature + calibration. am: the interval mean of the accelerometer. */
+static ACS_INLINE void slow_inputs(acs_state *s, const float am[3], const float *mag, int use_mag, float temp,
+                        float dt_c, int first, float a[3], float m[3])
+{
+    float mb[3];
+    const float *mi;
+    const uint32_t key = acs_bits_of(dt_c);
+    int i;
+    if (use_mag) {
+        mi = sat3(mag, ACS_MAG_MAX, mb);
+    } else {
+        mb[0] = 0.0f;
+        mb[1] = 0.0f;
+        mb[2] = 0.0f;
+        mi = mb;
+    }
+    if (!s->cache2_ok || key != s->c2_key) {
+        s->c2_key = key;
+        s->c_a_acc = 1.0f - acs_expf(ACS_LP_ACC_W * dt_c);
+        s->c_a_mag = 1.0f - acs_expf(ACS_LP_MAG_W * dt_c);
+        s->cache2_ok = 1;
+    }
+    if (first) {
+        for (i = 0; i < 3; ++i) {
+            s->lp_acc[i] = am[i];
+            s->lp_mag[i] = mi[i];
+        }
+    } else {
+        const float ca = s->c_a_acc, cm = s->c_a_mag;
+        float *y = s->lp_acc;
+        y[0] = y[0] + ca * (am[0] - y[0]);
+        y[1] = y[1] + ca * (am[1] - y[1]);
+        y[2] = y[2] + ca * (am[2] - y[2]);
+        if (use_mag) {
+            y = s->lp_mag;
+            y[0] = y[0] + cm * (mi[0] - y[0]);
+            y[1] = y[1] + cm * (mi[1] - y[1]);
+            y[2] = y[2] + cm * (mi[2] - y[2]);
+        }
+    }
+#if ACS_CALIB
+    correct3(acc_minv, acc_b, ACC_TB, ACC_TS, s->lp_acc, temp, a);
+    correct3(mag_minv, mag_b, 0, 0, s->lp_mag, temp, m);
+#else
+    (void)temp; /* identity calibration: the filter reads the low-pass states */
+    for (i = 0; i < 3; ++i) {
+        a[i] = s->lp_acc[i];
+        m[i] = s->lp_mag[i];
+    }
+#endif
+}
+
 /* ------------------------------------------------------------------ public API */
+
+/* the multi-rate interval sums back to zero (start, end of alignment) */
+static void clear_interval(acs_state *s)
+{
+    int i;
+    s->n_since = 0;
+    s->dt_since = 0.0f;
+    s->rest_acc = 0.0f;
+    for (i = 0; i < 3; ++i) {
+        s->phi[i] = 0.0f;
+        s->acc_sum[i] = 0.0f;
+        s->acc_x[i] = 0.0f;
+    }
+}
 
 static void reset(acs_state *s, int use_mag)
 {
@@ -366,11 +426,14 @@ static void reset(acs_state *s, int use_mag)
     s->mag_dip_ref = 0.0f;
     s->t = 0.0f;
     s->align_n = 0.0f;
+    clear_interval(s);
     s->aligned = 0;
     s->started = 0;
     s->use_mag = (unsigned char)(use_mag != 0);
     s->cache_ok = 0;
     s->c_key = 0;
+    s->cache2_ok = 0;
+    s->c2_key = 0;
 }
 
 void acs_init(acs_state *s, int use_mag)
@@ -402,33 +465,41 @@ void acs_init_q(acs_state *s, const float q0[4], int use_mag)
 #define REST_HOLD (ACS_REST_HOLD < 0.0f ? 0.0f : (ACS_REST_HOLD > 1.0f ? 1.0f : ACS_REST_HOLD))
 
 /* The filtered branch of core.step (state already aligned), in scalars so that the
- * compiler keeps everything in registers. One rotation matrix, of the propagated
- * (unnormalised) attitude, serves the accelerometer, the magnetometer and the bias
- * feedback; both Kalman corrections are applied in one product, followed by the step's
- * only normalisation. */
-static void filter_step(acs_state *s, const float *gyr, const float *acc, const float *mag)
+ * compiler keeps everything in registers. Every sample: the gyro propagation and the
+ * interval sums of the accelerometer. Every ACS_CORRECT_EVERY-th sample also: the
+ * accelerometer and magnetometer paths and the Kalman corrections, for the time since the
+ * previous correction. There, one rotation matrix, of the propagated (unnormalised)
+ * attitude, serves the accelerometer, the magnetometer and the bias feedback; both
+ * corrections are applied in one product, followed by the step's only normalisation.
+ * gyr: corrected gyro; acc: saturated raw accelerometer; mag: raw magnetometer. */
+static void filter_step(acs_state *s, const float *gyr, const float *acc, const float *mag, int use_mag,
+                        float temp, int first)
 {
     const float dt = s->c_dt;
     const float gx = gyr[0], gy = gyr[1], gz = gyr[2]; /* copies: the inputs may point into *s */
-    const float ax = acc[0], ay = acc[1], az = acc[2];
     const float bx = s->bias[0], by = s->bias[1], bz = s->bias[2];
+    const unsigned long n_since = s->n_since + 1u;
+    const int do_corr = n_since >= (unsigned long)ACS_CORRECT_EVERY;
+    const float dt_c = s->dt_since + dt; /* time since the last correction */
     float pw, px, py, pz, r00, r01, r02, r10, r11, r12, r20, r21, r22;
     float ox, oy, oz, rx, ry, rz, w, sc, nrm, tx, ty, tz = 0.0f, e0, e1, e2, f0, f1, f2;
-    float p_tilt, p_yaw, p_bias, dev, r_t, k_t, w_norm, rest, k_b, dw, dx, dy, dz;
-    float q[4];
+    float p_tilt, p_yaw, p_bias, r_t, k_t, rest, k_b, dw, dx, dy, dz, inv_dt, e_h, inv_n, dev;
+    float phx, phy, phz, sx, sy, sz, cx, cy, cz, ax, ay, az, rest_g = 0.0f;
+    float q[4], am[3], a[3], m[3];
 
-    /* ---- rest weight (bias update; attitude hold when ACS_REST_HOLD > 0) */
+    /* ---- propagation: q_p = q (x) exp_small((w - b) h dt), not normalised; the hold h uses
+     * the rest weight of the last correction (h = 1 exactly without rest_hold) */
     ox = gx - bx;
     oy = gy - by;
     oz = gz - bz;
-    dev = fabsf(sqrtf(((ax * ax + ay * ay) + az * az) + 1e-12f) - ACS_GRAVITY);
-    w_norm = sqrtf(((ox * ox + oy * oy) + oz * oz) + 1e-12f);
-    rest = hermite_step(ACS_REST_SHARPNESS * (1.0f - w_norm / ACS_REST_GYR_THRESHOLD))
-           * hermite_step(ACS_REST_SHARPNESS * (1.0f - dev / ACS_REST_ACC_THRESHOLD));
-
-    /* ---- propagation: q_p = q (x) exp_small((w - b) h dt), not normalised */
-    w = 1.0f - REST_HOLD * rest;
-    w = w * dt;
+    if (REST_HOLD > 0.0f) { /* rest weight: gyro factor now x accelerometer factor of the last correction */
+        rest_g = hermite_step(ACS_REST_SHARPNESS * (1.0f - sqrtf(((ox * ox + oy * oy) + oz * oz) + 1e-12f)
+                                                              / ACS_REST_GYR_THRESHOLD));
+        w = 1.0f - REST_HOLD * (rest_g * s->rest_acc);
+        w = w * dt;
+    } else {
+        w = dt;
+    }
     rx = ox * w;
     ry = oy * w;
     rz = oz * w;
@@ -438,8 +509,9 @@ static void filter_step(acs_state *s, const float *gyr, const float *acc, const 
         rx = rx * sc;
         ry = ry * sc;
         rz = rz * sc;
-    }
-    exp_small_ws((rx * rx + ry * ry) + rz * rz, &w, &sc);
+        w = (rx * rx + ry * ry) + rz * rz;
+    } /* else |r|^2 is w already: the same expression of the same values */
+    exp_small_ws(w, &w, &sc);
     dx = sc * rx;
     dy = sc * ry;
     dz = sc * rz;
@@ -450,6 +522,66 @@ static void filter_step(acs_state *s, const float *gyr, const float *acc, const 
         py = ((c[0] * dy - c[1] * dz) + c[2] * w) + c[3] * dx;
         pz = ((c[0] * dz + c[1] * dy) - c[2] * dx) + c[3] * w;
     }
+
+    /* ---- interval sums: phi = rotation since the last correction, S_a = sum a,
+     * S_x = sum phi x a (core.step: mean = (S_a + (S_x - phi x S_a)) / n) */
+    ax = acc[0];
+    ay = acc[1];
+    az = acc[2];
+    phx = s->phi[0] + rx;
+    phy = s->phi[1] + ry;
+    phz = s->phi[2] + rz;
+    sx = s->acc_sum[0] + ax;
+    sy = s->acc_sum[1] + ay;
+    sz = s->acc_sum[2] + az;
+    cx = s->acc_x[0] + (phy * az - phz * ay);
+    cy = s->acc_x[1] + (phz * ax - phx * az);
+    cz = s->acc_x[2] + (phx * ay - phy * ax);
+    if (!do_corr) { /* between corrections: the propagation, renormalised (core._renormalize) */
+        float k;
+        if (first) { /* a start from q0: the first sample initialises the low-passes */
+            am[0] = ax;
+            am[1] = ay;
+            am[2] = az;
+            slow_inputs(s, am, mag, use_mag, temp, dt_c, 1, a, m);
+        }
+        s->n_since = n_since;
+        s->dt_since = dt_c;
+        s->phi[0] = phx;
+        s->phi[1] = phy;
+        s->phi[2] = phz;
+        s->acc_sum[0] = sx;
+        s->acc_sum[1] = sy;
+        s->acc_sum[2] = sz;
+        s->acc_x[0] = cx;
+        s->acc_x[1] = cy;
+        s->acc_x[2] = cz;
+        k = 1.5f - 0.5f * (((pw * pw + px * px) + py * py) + pz * pz);
+        s->q[0] = pw * k;
+        s->q[1] = px * k;
+        s->q[2] = py * k;
+        s->q[3] = pz * k;
+        return;
+    }
+    inv_n = 1.0f / (float)n_since;
+    am[0] = (sx + (cx - (phy * sz - phz * sy))) * inv_n;
+    am[1] = (sy + (cy - (phz * sx - phx * sz))) * inv_n;
+    am[2] = (sz + (cz - (phx * sy - phy * sx))) * inv_n;
+    slow_inputs(s, am, mag, use_mag, temp, dt_c, first, a, m);
+    ax = a[0];
+    ay = a[1];
+    az = a[2];
+    clear_interval(s);
+
+    /* ---- rest weight of this correction (its accelerometer factor is held until the next) */
+    if (!(REST_HOLD > 0.0f)) {
+        rest_g = hermite_step(ACS_REST_SHARPNESS * (1.0f - sqrtf(((ox * ox + oy * oy) + oz * oz) + 1e-12f)
+                                                              / ACS_REST_GYR_THRESHOLD));
+    }
+    dev = fabsf(sqrtf(((ax * ax + ay * ay) + az * az) + 1e-12f) - ACS_GRAVITY);
+    s->rest_acc = hermite_step(ACS_REST_SHARPNESS * (1.0f - dev / ACS_REST_ACC_THRESHOLD));
+    rest = rest_g * s->rest_acc;
+
     {   /* R(q_p), core._matrix */
         const float xx = px * px, yy = py * py, zz = pz * pz;
         const float xy = px * py, xz = px * pz, yz = py * pz;
@@ -464,9 +596,12 @@ static void filter_step(acs_state *s, const float *gyr, const float *acc, const 
         r21 = 2.0f * (yz + wx);
         r22 = 1.0f - 2.0f * (xx + yy);
     }
-    p_tilt = s->p_tilt + s->c_gq;
-    p_yaw = s->p_yaw + s->c_gq;
-    p_bias = s->p_bias + s->c_gb;
+    /* coefficients of this correction (core.correction_coefficients of dt_c) */
+    inv_dt = dt_c > 0.0f ? 1.0f / dt_c : INFINITY; /* dt = 0: R = inf, zero Kalman gain */
+    e_h = dt_c < ACS_ACC_LP_EARTH_HMAX ? dt_c : ACS_ACC_LP_EARTH_HMAX; /* jnp.minimum */
+    p_tilt = s->p_tilt + ACS_GYR_NOISE2 * dt_c;
+    p_yaw = s->p_yaw + ACS_GYR_NOISE2 * dt_c;
+    p_bias = s->p_bias + ACS_BIAS_NOISE2 * dt_c;
 
     /* ---- roll/pitch Kalman update */
     f0 = (r00 * ax + r01 * ay) + r02 * az;
@@ -475,15 +610,17 @@ static void filter_step(acs_state *s, const float *gyr, const float *acc, const 
     {   /* earth-frame 2nd-order low-pass: v += w2 h (f - e) - 2 zeta w h v; e += h v */
         float *v = s->acc_earth_rate;
         const float *e = s->acc_earth;
-        v[0] = v[0] + (s->c_e_w2 * (f0 - e[0]) - s->c_e_z * v[0]);
-        v[1] = v[1] + (s->c_e_w2 * (f1 - e[1]) - s->c_e_z * v[1]);
-        v[2] = v[2] + (s->c_e_w2 * (f2 - e[2]) - s->c_e_z * v[2]);
-        e0 = e[0] + s->c_e_h * v[0];
-        e1 = e[1] + s->c_e_h * v[1];
-        e2 = e[2] + s->c_e_h * v[2];
+        const float e_w2 = ACS_ACC_LP_EARTH_W2 * e_h, e_z = ACS_ACC_LP_EARTH_Z2 * e_h;
+        v[0] = v[0] + (e_w2 * (f0 - e[0]) - e_z * v[0]);
+        v[1] = v[1] + (e_w2 * (f1 - e[1]) - e_z * v[1]);
+        v[2] = v[2] + (e_w2 * (f2 - e[2]) - e_z * v[2]);
+        e0 = e[0] + e_h * v[0];
+        e1 = e[1] + e_h * v[1];
+        e2 = e[2] + e_h * v[2];
     }
     nrm = 1.0f / sqrtf(((e0 * e0 + e1 * e1) + e2 * e2) + 1e-12f);
-    r_t = s->c_rt * (1.0f + ACS_ACC_GATE_GAIN * smooth_step(ACS_ACC_GATE_SHARPNESS * (dev - ACS_ACC_GATE_THRESHOLD)));
+    r_t = (ACS_ACC_NOISE2 * inv_dt)
+          * (1.0f + ACS_ACC_GATE_GAIN * smooth_step(ACS_ACC_GATE_SHARPNESS * (dev - ACS_ACC_GATE_THRESHOLD)));
     k_t = p_tilt / (p_tilt + r_t);
     tx = k_t * (e1 * nrm); /* theta_t = k_t (u_y, -u_x, 0) */
     ty = -k_t * (e0 * nrm);
@@ -501,7 +638,7 @@ static void filter_step(acs_state *s, const float *gyr, const float *acc, const 
 
     /* ---- yaw Kalman update */
     if (s->use_mag) {
-        const float mx = mag[0], my = mag[1], mz = mag[2];
+        const float mx = m[0], my = m[1], mz = m[2];
         float n0, n1, n2, delta_y, m_norm, sdip, n_ref0, s_ref0, r_n, r_d, mgate, r_y, k_y, gam;
         n0 = (r00 * mx + r01 * my) + r02 * mz;
         n1 = (r10 * mx + r11 * my) + r12 * mz;
@@ -523,11 +660,14 @@ static void filter_step(acs_state *s, const float *gyr, const float *acc, const 
         r_d = fabsf(sdip - s_ref0);
         mgate = smooth_step(ACS_MAG_NORM_SHARPNESS * (r_n - ACS_MAG_NORM_THRESHOLD))
                 + smooth_step(ACS_MAG_DIP_SHARPNESS * (r_d - ACS_MAG_DIP_THRESHOLD));
-        r_y = s->c_ry * (1.0f + ACS_MAG_GATE_GAIN * mgate);
+        r_y = (ACS_MAG_NOISE2 * inv_dt) * (1.0f + ACS_MAG_GATE_GAIN * mgate);
         k_y = p_yaw / (p_yaw + r_y);
         tz = k_y * delta_y;
         p_yaw = (1.0f - k_y) * p_yaw;
-        gam = s->c_gam * (1.0f - 0.5f * mgate);
+        gam = dt_c / ACS_MAG_REF_TAU;
+        gam = gam > 0.0f ? gam : 0.0f; /* jnp.clip = min(max(g, 0), 1) */
+        gam = gam < 1.0f ? gam : 1.0f;
+        gam = gam * (1.0f - 0.5f * mgate);
         s->mag_norm_ref = n_ref0 + gam * (m_norm - n_ref0);
         s->mag_dip_ref = s_ref0 + gam * (sdip - s_ref0);
     }
@@ -544,7 +684,7 @@ static void filter_step(acs_state *s, const float *gyr, const float *acc, const 
     quat_normalize(q);
 
     /* ---- gyro bias */
-    k_b = rest * p_bias / (p_bias + s->c_rb);
+    k_b = rest * p_bias / (p_bias + ACS_BIAS_REST_NOISE2 * inv_dt);
     /* R(q_p)^T theta (core._mtv) */
     f0 = (r00 * tx + r10 * ty) + r20 * tz;
     f1 = (r01 * tx + r11 * ty) + r21 * tz;
@@ -592,6 +732,7 @@ static void align_step(acs_state *s, const float a[3], const float m[3])
             quat_rotate(s->q, mm, me);
             s->mag_norm_ref = norm3_eps(mm);
             s->mag_dip_ref = -me[2] / s->mag_norm_ref;
+            clear_interval(s);
             s->aligned = 1;
         }
     } else { /* ... else of the current sample (the output while aligning) */
@@ -602,76 +743,49 @@ static void align_step(acs_state *s, const float a[3], const float m[3])
 void acs_update(acs_state *s, const float gyr[3], const float acc[3], const float mag[3],
                 float temp, float dt)
 {
-    float gb[3], ab[3], mb[3];
-    const float *gi, *ai, *mi, *g, *a, *m;
+    float gb[3], ab[3], a[3], m[3];
+    const float *gi, *ai, *g;
     const int first = !s->started;
     const int use_mag = s->use_mag && mag;
     const uint32_t key = acs_bits_of(dt);
-    int i;
 
     /* ---- input saturation (core._saturate): finite inputs never overflow float32 */
     gi = sat3(gyr, ACS_GYR_MAX, gb);
     ai = sat3(acc, ACS_ACC_MAX, ab);
-    if (use_mag) {
-        mi = sat3(mag, ACS_MAG_MAX, mb);
-    } else {
-        mb[0] = 0.0f;
-        mb[1] = 0.0f;
-        mb[2] = 0.0f;
-        mi = mb;
-    }
     if (!s->cache_ok || key != s->c_key) {
         update_cache(s, key, dt);
     }
     dt = s->c_dt;
 
-    /* ---- low-pass (the first sample initialises the filters) */
+    /* ---- gyro low-pass (the first sample initialises it) */
     if (first) {
-        for (i = 0; i < 3; ++i) {
-            s->lp_gyr[i] = gi[i];
-            s->lp_acc[i] = ai[i];
-            s->lp_mag[i] = mi[i];
-        }
+        s->lp_gyr[0] = gi[0];
+        s->lp_gyr[1] = gi[1];
+        s->lp_gyr[2] = gi[2];
     } else {
-        const float cg = s->c_a_gyr, ca = s->c_a_acc, cm = s->c_a_mag;
+        const float cg = s->c_a_gyr;
         float *y = s->lp_gyr;
         y[0] = y[0] + cg * (gi[0] - y[0]);
         y[1] = y[1] + cg * (gi[1] - y[1]);
         y[2] = y[2] + cg * (gi[2] - y[2]);
-        y = s->lp_acc;
-        y[0] = y[0] + ca * (ai[0] - y[0]);
-        y[1] = y[1] + ca * (ai[1] - y[1]);
-        y[2] = y[2] + ca * (ai[2] - y[2]);
-        if (use_mag) {
-            y = s->lp_mag;
-            y[0] = y[0] + cm * (mi[0] - y[0]);
-            y[1] = y[1] + cm * (mi[1] - y[1]);
-            y[2] = y[2] + cm * (mi[2] - y[2]);
-        }
     }
 
-    /* ---- temperature + calibration */
+    /* ---- temperature + gyro calibration */
 #if ACS_CALIB
     temp = temp > ACS_TEMP_MIN ? temp : ACS_TEMP_MIN;
     temp = temp < ACS_TEMP_MAX ? temp : ACS_TEMP_MAX;
     correct3(gyr_minv, gyr_b, GYR_TB, GYR_TS, s->lp_gyr, temp, gb);
-    correct3(acc_minv, acc_b, ACC_TB, ACC_TS, s->lp_acc, temp, ab);
-    correct3(mag_minv, mag_b, 0, 0, s->lp_mag, temp, mb);
     g = gb;
-    a = ab;
-    m = mb;
 #else
-    (void)temp; /* identity calibration: the filter reads the low-pass states */
     g = s->lp_gyr;
-    a = s->lp_acc;
-    m = s->lp_mag;
 #endif
 
     s->t = first ? 0.0f : s->t + dt;
     s->started = 1;
     if (s->aligned) {
-        filter_step(s, g, a, m);
-    } else {
+        filter_step(s, g, ai, mag, use_mag, temp, first);
+    } else { /* while aligning, the accelerometer and magnetometer paths run at every sample */
+        slow_inputs(s, ai, mag, use_mag, temp, dt, first, a, m);
         align_step(s, a, m);
     }
 }

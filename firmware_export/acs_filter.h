@@ -4,8 +4,9 @@
  * The same computation, in the same order, as one step of acs_jax/filter/core.py:
  *
  *   saturation -> low-pass -> temperature compensation -> calibration -> coarse alignment
- *   -> gyro propagation -> roll/pitch Kalman update (accelerometer)
- *   -> yaw Kalman update (magnetometer) -> gyro-bias update
+ *   -> gyro propagation (every sample)
+ *   -> roll/pitch Kalman update (accelerometer, mean over the interval)
+ *   -> yaw Kalman update (magnetometer) -> gyro-bias update (every ACS_CORRECT_EVERY samples)
  *
  * Frozen parameters come from the generated acs_params.h (`acs-jax export-firmware`).
  * Units: gyr rad/s, acc m/s^2 (specific force, +g up at rest), mag uT, temp degC, dt s.
@@ -46,6 +47,13 @@ typedef struct {
     float align_acc[3];  /* alignment sums */
     float align_mag[3];
     float align_n;
+    /* multi-rate: corrections every ACS_CORRECT_EVERY aligned samples */
+    unsigned long n_since; /* aligned samples since the last correction */
+    float dt_since;      /* time since the last correction, s */
+    float phi[3];        /* rotation since the last correction, rad */
+    float acc_sum[3];    /* sum of acc since the last correction, m/s^2 */
+    float acc_x[3];      /* sum of phi x acc since the last correction */
+    float rest_acc;      /* accelerometer factor of the rest weight at the last correction */
     unsigned char aligned;
     unsigned char started;
     unsigned char use_mag;
@@ -53,11 +61,11 @@ typedef struct {
     /* values that depend on dt only (core.coefficients), recomputed when dt changes */
     uint32_t c_key;                             /* bits of the raw dt they belong to */
     float c_dt;                                 /* dt clipped to [0, DT_MAX] */
-    float c_a_gyr, c_a_acc, c_a_mag;            /* low-pass alphas 1 - exp(-2 pi fc dt) */
-    float c_e_h, c_e_w2, c_e_z;                 /* earth low-pass: h = min(dt, HMAX), w^2 h, 2 zeta w h */
-    float c_gq, c_gb;                           /* process noise sigma^2 dt */
-    float c_rt, c_ry, c_rb;                     /* measurement noise sigma^2 * inv_dt */
-    float c_gam;                                /* clip(dt / mag_ref_tau, 0, 1) */
+    float c_a_gyr;                              /* gyro low-pass alpha 1 - exp(-2 pi fc dt) */
+    /* the same for the time since the last correction, dt_c (accelerometer, magnetometer) */
+    uint32_t c2_key;                            /* bits of the dt_c they belong to */
+    unsigned char cache2_ok;
+    float c_a_acc, c_a_mag;                     /* low-pass alphas 1 - exp(-2 pi fc dt_c) */
 } acs_state;
 
 /* Start with coarse alignment (use_mag: 0 = roll/pitch only, yaw from the gyro). */

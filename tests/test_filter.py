@@ -102,7 +102,9 @@ def test_external_acceleration_raises_R():
     p_off = P.replace(acc_gate_gain=1e-6, acc_lp_earth_hz=5.0, acc_noise=0.005)
     out_on = run(p_strong, to_inputs(rec), use_mag=False)
     out_off = run(p_off, to_inputs(rec), use_mag=False)
-    assert float(np.min(np.asarray(out_on.acc_gate)[push])) > 0.9
+    # the gate is the last correction's: it sees the push within one correction interval
+    seen = (rec.t > 5 + P.values()["correct_every"] / 100.0) & (rec.t < 7)
+    assert float(np.min(np.asarray(out_on.acc_gate)[seen])) > 0.9
     assert float(np.max(np.asarray(out_on.acc_gate)[rec.t < 4.5])) < 0.1
     e_on = max_err_deg(out_on.q, rec.quat_ref)
     e_off = max_err_deg(out_off.q, rec.quat_ref)
@@ -117,7 +119,8 @@ def test_magnetic_disturbance_is_rejected():
     rec = rec.replace(mag=mag)
     out_on = run(P, to_inputs(rec))
     out_off = run(P.replace(mag_gate_gain=1e-6), to_inputs(rec))
-    assert float(np.min(np.asarray(out_on.mag_gate)[dist])) > 0.9
+    seen = (rec.t > 8 + P.values()["correct_every"] / 100.0) & (rec.t < 14)  # within one correction interval
+    assert float(np.min(np.asarray(out_on.mag_gate)[seen])) > 0.9
     assert max_err_deg(out_on.q, rec.quat_ref) < 0.5 * max_err_deg(out_off.q, rec.quat_ref)
 
 

@@ -19,7 +19,9 @@ from acs_jax.rotation import quat_to_rpy
 from synth import constant_rate, static_pose
 from tests.firmware_helpers import TOL_DEG, angle_deg, jax_run, simulate
 
-P = FilterParams.default()
+# 50 and 100 Hz recordings here: corrections every 2nd sample (25 / 50 Hz; the default 12 is
+# meant for BROAD's 286 Hz: at 50 Hz it would correct at 4 Hz, measured +40 % static wander)
+P = FilterParams.default().replace(correct_every=2)
 
 
 def _noisy(rec, seed, gyr_sigma=0.01, acc_sigma=0.05):

@@ -30,7 +30,9 @@ def vg():
     float64 is switched on for this module's tests only (restored at teardown)."""
     ctx = jax.enable_x64(True)
     ctx.__enter__()
-    base = FilterParams.default(jnp.float64)
+    # the filter's own online bias estimate is frozen: it would absorb part of the calibration
+    # bias (how much depends on correct_every), and the test is about the calibration gradient
+    base = FilterParams.default(jnp.float64).replace(bias_motion_gain=1e-9, init_bias_std=1e-6, bias_noise=1e-9)
     calib = Calibration.identity(jnp.float64)
 
     @jax.jit
@@ -94,4 +96,4 @@ def test_joint_calibration_recovers_known_gyro_bias(vg):
     f0 = vg_b(np.zeros(3))[0]
     x, fbest, n, _ = quasi_newton(vg_b, np.zeros(3), max_evals=25, max_step=0.02)
     assert fbest < 0.3 * f0
-    np.testing.assert_allclose(x, true_b, atol=2.5e-3)
+    np.testing.assert_allclose(x, true_b, atol=1e-3)  # measured: within 2.5e-4 (N = 1 and N = 12)

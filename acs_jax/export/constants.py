@@ -71,6 +71,7 @@ _USED_DIRECT = {
     "gravity", "align_settle_s", "acc_gate_threshold", "acc_gate_sharpness", "acc_gate_gain",
     "mag_norm_threshold", "mag_norm_sharpness", "mag_dip_threshold", "mag_dip_sharpness",
     "mag_gate_gain", "mag_ref_tau", "rest_gyr_threshold", "rest_acc_threshold", "rest_hold", "bias_motion_gain",
+    "correct_every",
 }
 
 _DERIVED_DOC = {

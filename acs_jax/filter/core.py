@@ -8,21 +8,41 @@ One step, in the paper's order (ACS_SPEC §2, §4, §5)::
 
 Notation: ``q`` body→ENU quaternion, ``R(q)`` its matrix, ``dt`` the sample's time step.
 
+**Multi-rate** (``correct_every`` = N): the gyro path (low-pass, calibration, propagation)
+runs at every sample; the accelerometer and magnetometer paths (their low-passes and
+calibration), the rest detector, both Kalman updates and the bias update run on every N-th
+aligned sample (and at every sample while aligning), for the time ``Δ`` since the previous
+correction (``Δ = dt`` when N = 1, which is the per-sample filter exactly). Because noise
+figures are densities (``σ² Δ``, ``σ²/Δ``) the filter behaves alike for any N; on a
+microcontroller it costs the propagation per sample plus one correction per N samples.
+Between corrections ``q ← q_p (3 − ‖q_p‖²)/2`` (one Newton step to unit norm).
+
+The accelerometer enters as the **interval mean in the body frame of the correction
+sample** (a box filter: no aliasing of vibration near multiples of the correction rate into
+the earth-frame low-pass)::
+
+    φ_k = Σ_{j≤k} r_j,   S_a = Σ a_k,   S_x = Σ φ_k × a_k,   ā = (S_a + (S_x − φ_n × S_a)) / n
+
+(sample ``k`` seen in the frame of sample ``n`` is ``a_k − (φ_n − φ_k) × a_k`` to first order;
+``r_j`` the propagation angles below). Its low-pass runs at the correction rate,
+``α = 1 − exp(−2π f_c Δ)``; so does the magnetometer's, on the current sample.
+
 **Low-pass** (per channel, cut-off ``f_c``): ``y ← y + α (x − y)``, ``α = 1 − exp(−2π f_c dt)``.
 
-**Propagation**: ``q_p = q ⊗ exp((ω − b) h dt)``, ``h = 1 − rest_hold · w`` with the rest
-weight ``w`` below (``h = 1`` by default) (4th-order Taylor exponential, the angle
-limited to 1 rad per step; ``q_p`` is not normalised: it is within 1e-9 of unit, and the
-step normalises once, at its end). ``R = R(q_p)`` serves both updates and the bias feedback.
-Tilt and heading variances grow by ``σ_g² dt`` (``σ_g`` = ``gyr_noise``); the bias
-variance by ``σ_b² dt``.
+**Propagation**: ``q_p = q ⊗ exp(r)``, ``r = (ω − b) h dt``, ``h = 1 − rest_hold · w`` with
+the rest weight ``w`` (its gyro factor from this sample, its accelerometer factor from the
+last correction; ``h = 1`` by default) (4th-order Taylor
+exponential, the angle limited to 1 rad per step; ``q_p`` is not normalised: it is within
+1e-9 of unit). ``R = R(q_p)`` serves both updates and the bias feedback.
+At a correction, tilt and heading variances grow by ``σ_g² Δ`` (``σ_g`` = ``gyr_noise``);
+the bias variance by ``σ_b² Δ``.
 
 **Roll/pitch update** (a scalar-covariance Kalman filter on the 2-D tilt error, isotropic
 in the horizontal plane so its 2×2 covariance stays ``p_t I``): the specific force is
 taken to the earth frame (``R f``) and low-passed there by a 2nd-order filter (cut-off
 ``acc_lp_earth_hz`` = ω/2π, damping ``ζ`` = ``acc_lp_earth_damping``; motion acceleration
 averages out while the gravity direction does not move), semi-implicit Euler with step
-``h = min(dt, h_max)``::
+``h = min(Δ, h_max)``::
 
     v ← v + h (ω² (R f − ā_e) − 2ζω v),   ā_e ← ā_e + h v
 
@@ -32,16 +52,16 @@ error is the rotation that takes ``u`` to up, ``δ = u × e_z = (u_y, −u_x, 0)
 the sine of the tilt error). The measurement variance rises when the accelerometer norm
 leaves ``g``::
 
-    d = | ‖a‖ − g |,   R_t = σ_a²/dt · (1 + G_a · s(k_a (d − d_a))),   s(z) = ½ + ½ z/(1 + |z|)
+    d = | ‖f‖ − g |,   R_t = σ_a²/Δ · (1 + G_a · s(k_a (d − d_a))),   s(z) = ½ + ½ z/(1 + |z|)
     K = p_t / (p_t + R_t),   θ_t = K δ,   p_t ← (1 − K) p_t
 
 **Yaw update** (scalar Kalman filter on the heading error): ``m_e = R m + θ_t × R m``
-(the field after the tilt correction, to first order in the per-sample angle); the heading
+(the field after the tilt correction, to first order in the angle); the heading
 error is the rotation about up that turns the horizontal field onto north (+y),
 ``δψ = m_e,x / ‖(m_e,x, m_e,y)‖``. Magnetic disturbance is detected from the norm and the
 dip: ``r_n = |‖m‖/n_ref − 1|``, ``r_d = |sin dip − s_ref|`` with ``sin dip = −m_e,z/‖m‖``::
 
-    R_ψ = σ_m²/dt · (1 + G_m · (s(k_n (r_n − n_0)) + s(k_d (r_d − d_0))))
+    R_ψ = σ_m²/Δ · (1 + G_m · (s(k_n (r_n − n_0)) + s(k_d (r_d − d_0))))
 
 and the references ``n_ref``, ``s_ref`` follow undisturbed readings with time constant
 ``mag_ref_tau``.
@@ -52,7 +72,7 @@ After the correction both ``ā_e`` and ``v`` are turned with it (``x ← x + θ_
 ``q ← normalize(exp(θ) ⊗ q_p)`` with ``θ = (θ_t,x, θ_t,y, K_ψ δψ)``.
 
 **Gyro bias** (the paper's future work): at rest (weight ``w`` ∈ [0, 1] from ‖ω − b‖ and
-``d``, each through a cubic step that is exactly 0 beyond 1.1× its threshold), a scalar Kalman update towards the measured rate, gain ``w p_b / (p_b + σ_r²/dt)``;
+``d``, each through a cubic step that is exactly 0 beyond 1.1× its threshold), a scalar Kalman update towards the measured rate, gain ``w p_b / (p_b + σ_r²/Δ)``;
 in motion, an integral term ``b ← b − k_b Rᵀ θ`` from the correction ``θ``.
 
 **Coarse alignment**: until ``align_settle_s + align_avg_s`` seconds have passed, the
@@ -68,13 +88,13 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float
 
-from acs_jax.calibration.model import Calibration, Correction, correct, prepare
+from acs_jax.calibration.model import Calibration, Correction, correct_acc, correct_gyr, correct_mag, prepare
 from acs_jax.filter.alignment import align_quat
 from acs_jax.filter.inputs import Inputs
 from acs_jax.filter.params import FilterParams
 from acs_jax.rotation import quat_exp_small, quat_mul, quat_normalize, quat_rotate, quat_to_matrix
 
-__all__ = ["State", "Output", "Coeffs", "coefficients", "init", "step"]
+__all__ = ["State", "Output", "Coeffs", "CorrCoeffs", "coefficients", "correction_coefficients", "init", "step"]
 
 _TWO_PI = 6.283185307179586
 _REST_SHARPNESS = 10.0  # dimensionless steepness of the rest-detection smooth steps
@@ -114,12 +134,19 @@ class State(eqx.Module):
     align_acc: Float[Array, "3"]  # alignment sums
     align_mag: Float[Array, "3"]
     align_n: Float[Array, ""]
+    n_since: Float[Array, ""]  # aligned samples since the last correction (a whole number)
+    dt_since: Float[Array, ""]  # time since the last correction, s
+    phi: Float[Array, "3"]  # rotation since the last correction (Σ of the step angles), rad
+    acc_sum: Float[Array, "3"]  # Σ a_k since the last correction, m/s²
+    acc_x: Float[Array, "3"]  # Σ φ_k × a_k since the last correction, rad·m/s²
+    rest_acc: Float[Array, ""]  # accelerometer factor of the rest weight at the last correction
     aligned: Bool[Array, ""]
     started: Bool[Array, ""]
 
 
 class Output(eqx.Module):
-    """Per-sample outputs: the attitude and the filter's diagnostics."""
+    """Per-sample outputs: the attitude and the filter's diagnostics (the gates and the rest
+    weight are those of the last correction, i.e. of the low-passed measurements it used)."""
 
     q: Float[Array, "4"]  # body→ENU quaternion
     acc_gate: Float[Array, ""]  # R_t multiplier − 1, normalised to [0, 1]
@@ -153,6 +180,12 @@ def init(params: FilterParams, q0: Float[Array, "4"] | None = None) -> State:
         align_acc=z3,
         align_mag=z3,
         align_n=z,
+        n_since=z,
+        dt_since=z,
+        phi=z3,
+        acc_sum=z3,
+        acc_x=z3,
+        rest_acc=z,
         aligned=jnp.asarray(aligned),
         started=jnp.asarray(False),
     )
@@ -183,21 +216,25 @@ def _alpha(cutoff_hz, dt):
 
 
 class Coeffs(eqx.Module):
-    """Per-sample coefficients that depend only on the parameters and ``dt``.
+    """Per-sample low-pass coefficients: they depend only on the parameters and ``dt``.
 
     :func:`acs_jax.filter.run.scan_filter` computes them for a whole recording at once
     (vectorised, outside the time loop); :func:`step` computes them itself when not given.
     The firmware computes the same numbers per sample, cached while ``dt`` repeats.
     """
 
-    a_gyr: Float[Array, "..."]  # low-pass α of gyro, accelerometer, magnetometer
-    a_acc: Float[Array, "..."]
-    a_mag: Float[Array, "..."]
-    e_h: Float[Array, "..."]  # step of the earth-frame 2nd-order low-pass, min(dt, h_max), s
+    a_gyr: Float[Array, "..."]  # gyro low-pass α (the accelerometer's and magnetometer's run at the correction rate)
+
+
+class CorrCoeffs(eqx.Module):
+    """Coefficients of one correction, from the time ``Δ`` since the previous one (``dt``
+    when correcting at every sample)."""
+
+    e_h: Float[Array, "..."]  # step of the earth-frame 2nd-order low-pass, min(Δ, h_max), s
     e_w2: Float[Array, "..."]  # ω² h, 1/s
     e_z: Float[Array, "..."]  # 2 ζ ω h, -
-    inv_dt: Float[Array, "..."]  # 1/dt (inf at dt = 0: zero Kalman gain)
-    gam: Float[Array, "..."]  # dt / mag_ref_tau clipped to [0, 1]
+    inv_dt: Float[Array, "..."]  # 1/Δ (inf at Δ = 0: zero Kalman gain)
+    gam: Float[Array, "..."]  # Δ / mag_ref_tau clipped to [0, 1]
 
 
 def earth_lp_constants(params: FilterParams):
@@ -213,11 +250,17 @@ def coefficients(params: FilterParams, dt) -> Coeffs:
     """:class:`Coeffs` for time steps ``dt`` (any shape)."""
     p = params
     dt = jnp.asarray(dt)
-    inv_dt = jnp.where(dt > 0, 1.0 / jnp.where(dt > 0, dt, 1.0), jnp.inf)
+    return Coeffs(_alpha(p.lp_gyr_hz, dt))
+
+
+def correction_coefficients(params: FilterParams, delta) -> CorrCoeffs:
+    """:class:`CorrCoeffs` for ``delta`` seconds since the previous correction (any shape)."""
+    p = params
+    delta = jnp.asarray(delta)
+    inv_dt = jnp.where(delta > 0, 1.0 / jnp.where(delta > 0, delta, 1.0), jnp.inf)
     w2, z2, h_max = earth_lp_constants(p)
-    h = jnp.minimum(dt, h_max)
-    return Coeffs(_alpha(p.lp_gyr_hz, dt), _alpha(p.lp_acc_hz, dt), _alpha(p.lp_mag_hz, dt),
-                  h, w2 * h, z2 * h, inv_dt.astype(dt.dtype), jnp.clip(dt / p.mag_ref_tau, 0.0, 1.0))
+    h = jnp.minimum(delta, h_max)
+    return CorrCoeffs(h, w2 * h, z2 * h, inv_dt.astype(delta.dtype), jnp.clip(delta / p.mag_ref_tau, 0.0, 1.0))
 
 
 def _norm3(v):
@@ -235,6 +278,19 @@ def _limit_angle(r):
     a2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2]
     big = a2 > 1.0
     return r * jnp.where(big, 1.0 / jnp.sqrt(jnp.where(big, a2, 1.0)), 1.0)
+
+
+def _renormalize(q):
+    """``q (3 − ‖q‖²)/2``: one Newton step towards unit norm, for a quaternion within ~1e-4
+    of unit (the propagation between corrections); leaves an error ~1.5 ε² of ε = ‖q‖² − 1.
+    Cheaper than a square root and a division on a microcontroller."""
+    n2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]
+    return q * (1.5 - 0.5 * n2)
+
+
+def _cross(a, b):
+    """``a × b`` of two 3-vectors, written out."""
+    return jnp.stack([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 def _mv(rot, v):
@@ -286,20 +342,48 @@ def step(
     dt = sample.dt
     corr = None if calib is None else (calib if isinstance(calib, Correction) else prepare(calib))
 
-    # ---- low-pass (first sample initialises the filters) -----------------------------
+    # ---- multi-rate: corrections on every ``correct_every``-th aligned sample -------------
     first = ~state.started
-    def lp(y, x, alpha):
-        return jnp.where(first, x, y + alpha * (x - y))
+    n_since = state.n_since + 1.0
+    do_corr = n_since >= jnp.maximum(jnp.round(p.correct_every), 1.0)  # a whole number ≥ 1
+    dt_c = state.dt_since + dt  # time since the last correction (= dt when correcting every sample)
+    # the accelerometer and magnetometer paths run on correction samples, on every sample
+    # while aligning, and on the first sample (it initialises the low-passes)
+    slow = do_corr | first if aligned else do_corr | first | ~state.aligned
 
+    def lp(y, x, alpha, run=True):
+        return jnp.where(run, jnp.where(first, x, y + alpha * (x - y)), y)
+
+    # ---- gyro: low-pass, calibration, propagation (every sample) ---------------------------
     lp_gyr = lp(state.lp_gyr, sample.gyr, c.a_gyr)
-    lp_acc = lp(state.lp_acc, sample.acc, c.a_acc)
-    lp_mag = lp(state.lp_mag, sample.mag, c.a_mag)
-
-    # ---- temperature + calibration -----------------------------------------------------
     if corr is None:
-        gyr, acc, mag = lp_gyr, lp_acc, lp_mag
+        gyr = lp_gyr
     else:
-        gyr, acc, mag = correct(corr, lp_gyr, lp_acc, lp_mag, sample.temp)
+        gyr = correct_gyr(corr, lp_gyr, sample.temp)
+    omega = gyr - state.bias
+    # rest weight = (gyro factor, from this sample) × (accelerometer factor, from the last
+    # correction: the new one needs this step's interval mean, which needs the propagation)
+    rest_gyr = hermite_step(_REST_SHARPNESS * (1.0 - _norm3(omega) / p.rest_gyr_threshold))
+    hold = 1.0 - jnp.clip(p.rest_hold, 0.0, 1.0) * (rest_gyr * state.rest_acc)  # 1 unless rest_hold > 0 and at rest
+    r_step = _limit_angle(omega * (hold * dt))
+    q_p = quat_mul(state.q, quat_exp_small(r_step))  # left unnormalised (normalised once, at the end)
+
+    # ---- accelerometer: interval mean in the body frame of this sample ---------------------
+    # φ_k = Σ r (the rotation since the interval began); sample k seen in this sample's frame
+    # is a_k − (φ_n − φ_k) × a_k to first order, so the mean is (S_a + (S_x − φ_n × S_a)) / n
+    # with S_a = Σ a_k, S_x = Σ φ_k × a_k (exactly a when n = 1)
+    phi = state.phi + r_step
+    acc_sum = state.acc_sum + sample.acc
+    acc_x = state.acc_x + _cross(phi, sample.acc)
+    acc_mean = (acc_sum + (acc_x - _cross(phi, acc_sum))) * (1.0 / n_since)
+
+    # ---- accelerometer and magnetometer low-pass at the correction rate, calibration ------
+    lp_acc = lp(state.lp_acc, acc_mean, _alpha(p.lp_acc_hz, dt_c), slow)
+    lp_mag = lp(state.lp_mag, sample.mag, _alpha(p.lp_mag_hz, dt_c), slow)
+    if corr is None:
+        acc, mag = lp_acc, lp_mag
+    else:
+        acc, mag = correct_acc(corr, lp_acc, sample.temp), correct_mag(corr, lp_mag)
 
     t_new = jnp.where(first, 0.0, state.t + dt)
     if not aligned:
@@ -318,31 +402,27 @@ def step(
         m_mean = jnp.where(have, align_mag * inv_n, mag)
         q_align = align_quat(a_mean, m_mean if use_mag else None)
 
-    # ---- propagation (q_p is left unnormalised: one normalisation per step, at the end) ---
-    omega = gyr - state.bias
-    acc_norm = _norm3(acc)
-    dev = jnp.abs(acc_norm - p.gravity)
-    w_norm = _norm3(omega)
-    rest = hermite_step(_REST_SHARPNESS * (1.0 - w_norm / p.rest_gyr_threshold)) * hermite_step(
-        _REST_SHARPNESS * (1.0 - dev / p.rest_acc_threshold)
-    )
-    hold = 1.0 - jnp.clip(p.rest_hold, 0.0, 1.0) * rest  # 1 unless rest_hold > 0 and at rest
-    q_p = quat_mul(state.q, quat_exp_small(_limit_angle(omega * (hold * dt))))
+    # ---- rest weight at this correction (its accelerometer factor is held until the next) --
+    dev = jnp.abs(_norm3(acc) - p.gravity)
+    rest_acc = hermite_step(_REST_SHARPNESS * (1.0 - dev / p.rest_acc_threshold))
+    rest = rest_gyr * rest_acc
+
     # materialise q_p and R(q_p) once: XLA would otherwise recompute them inside every
     # consumer fusion (measured on CPU: 1.7x slower kernel); a no-op for the values and gradients
     q_p, rot = jax.lax.optimization_barrier((q_p, quat_to_matrix(q_p)))  # R(q_p), |q_p| = 1 ± 1e-9
-    gq = p.gyr_noise**2 * dt
+    cc = correction_coefficients(p, dt_c)
+    gq = p.gyr_noise**2 * dt_c
     p_tilt = state.p_tilt + gq
     p_yaw = state.p_yaw + gq
-    p_bias = state.p_bias + p.bias_noise**2 * dt
+    p_bias = state.p_bias + p.bias_noise**2 * dt_c
 
     # ---- roll/pitch Kalman update --------------------------------------------------------
     f_e = _mv(rot, acc)
-    v_e = state.acc_earth_rate + (c.e_w2 * (f_e - state.acc_earth) - c.e_z * state.acc_earth_rate)
-    acc_earth = state.acc_earth + c.e_h * v_e
+    v_e = state.acc_earth_rate + (cc.e_w2 * (f_e - state.acc_earth) - cc.e_z * state.acc_earth_rate)
+    acc_earth = state.acc_earth + cc.e_h * v_e
     inv_e = 1.0 / _norm3(acc_earth)
     acc_gate = smooth_step(p.acc_gate_sharpness * (dev - p.acc_gate_threshold))
-    r_t = p.acc_noise**2 * c.inv_dt * (1.0 + p.acc_gate_gain * acc_gate)
+    r_t = p.acc_noise**2 * cc.inv_dt * (1.0 + p.acc_gate_gain * acc_gate)
     k_t = p_tilt / (p_tilt + r_t)
     tx = k_t * (acc_earth[1] * inv_e)
     ty = -k_t * (acc_earth[0] * inv_e)
@@ -364,11 +444,11 @@ def step(
         g_n = smooth_step(p.mag_norm_sharpness * (r_n - p.mag_norm_threshold))
         g_d = smooth_step(p.mag_dip_sharpness * (r_d - p.mag_dip_threshold))
         mag_gate = g_n + g_d
-        r_y = p.mag_noise**2 * c.inv_dt * (1.0 + p.mag_gate_gain * mag_gate)
+        r_y = p.mag_noise**2 * cc.inv_dt * (1.0 + p.mag_gate_gain * mag_gate)
         k_y = p_yaw / (p_yaw + r_y)
         tz = k_y * delta_y
         p_yaw = (1.0 - k_y) * p_yaw
-        gam = c.gam * (1.0 - 0.5 * mag_gate)
+        gam = cc.gam * (1.0 - 0.5 * mag_gate)
         mag_norm_ref = n_ref0 + gam * (m_norm - n_ref0)
         mag_dip_ref = s_ref0 + gam * (sdip - s_ref0)
     else:
@@ -378,20 +458,31 @@ def step(
 
     # ---- both corrections in one product, then the step's only normalisation ----------
     theta = jnp.stack([tx, ty, tz])
-    q = quat_normalize(quat_mul(quat_exp_small(theta), q_p))
+    q_c = quat_normalize(quat_mul(quat_exp_small(theta), q_p))
 
     # ---- gyro bias ----------------------------------------------------------------------
-    r_b = p.bias_rest_noise**2 * c.inv_dt
+    r_b = p.bias_rest_noise**2 * cc.inv_dt
     k_b = rest * p_bias / (p_bias + r_b)
     bias = state.bias + k_b * (gyr - state.bias) - p.bias_motion_gain * _mtv(rot, theta)
     p_bias = (1.0 - k_b) * p_bias
 
+    # ---- between corrections only the propagation counts ---------------------------------
+    def corr_or_keep(new_, old_):
+        return jnp.where(do_corr, new_, old_)
+
     filtered = State(
-        q=q, p_tilt=p_tilt, p_yaw=p_yaw, bias=bias, p_bias=p_bias,
-        lp_gyr=lp_gyr, lp_acc=lp_acc, lp_mag=lp_mag, acc_earth=acc_earth, acc_earth_rate=v_e,
-        mag_norm_ref=mag_norm_ref, mag_dip_ref=mag_dip_ref, t=t_new,
+        q=jnp.where(do_corr, q_c, _renormalize(q_p)),
+        p_tilt=corr_or_keep(p_tilt, state.p_tilt), p_yaw=corr_or_keep(p_yaw, state.p_yaw),
+        bias=corr_or_keep(bias, state.bias), p_bias=corr_or_keep(p_bias, state.p_bias),
+        lp_gyr=lp_gyr, lp_acc=lp_acc, lp_mag=lp_mag,
+        acc_earth=corr_or_keep(acc_earth, state.acc_earth), acc_earth_rate=corr_or_keep(v_e, state.acc_earth_rate),
+        mag_norm_ref=corr_or_keep(mag_norm_ref, state.mag_norm_ref),
+        mag_dip_ref=corr_or_keep(mag_dip_ref, state.mag_dip_ref), t=t_new,
         align_acc=state.align_acc, align_mag=state.align_mag, align_n=state.align_n,
-        aligned=state.aligned, started=jnp.asarray(True),
+        n_since=jnp.where(do_corr, 0.0, n_since).astype(dt.dtype), dt_since=jnp.where(do_corr, 0.0, dt_c).astype(dt.dtype),
+        phi=corr_or_keep(jnp.zeros_like(phi), phi), acc_sum=corr_or_keep(jnp.zeros_like(acc_sum), acc_sum),
+        acc_x=corr_or_keep(jnp.zeros_like(acc_x), acc_x),
+        rest_acc=corr_or_keep(rest_acc, state.rest_acc), aligned=state.aligned, started=jnp.asarray(True),
     )
 
     if aligned:
@@ -404,6 +495,8 @@ def step(
             p_bias=state.p_bias, lp_gyr=lp_gyr, lp_acc=lp_acc, lp_mag=lp_mag,
             acc_earth=quat_rotate(q_align, a_mean), acc_earth_rate=jnp.zeros_like(a_mean), mag_norm_ref=n_ref, mag_dip_ref=s_ref, t=t_new,
             align_acc=align_acc, align_mag=align_mag, align_n=align_n,
+            n_since=jnp.zeros_like(t_new), dt_since=jnp.zeros_like(t_new), phi=jnp.zeros_like(a_mean),
+            acc_sum=jnp.zeros_like(a_mean), acc_x=jnp.zeros_like(a_mean), rest_acc=jnp.zeros_like(t_new),
             aligned=jnp.asarray(True), started=jnp.asarray(True),
         )
         aligning = State(
@@ -411,6 +504,8 @@ def step(
             lp_gyr=lp_gyr, lp_acc=lp_acc, lp_mag=lp_mag, acc_earth=state.acc_earth, acc_earth_rate=state.acc_earth_rate,
             mag_norm_ref=state.mag_norm_ref, mag_dip_ref=state.mag_dip_ref, t=t_new,
             align_acc=align_acc, align_mag=align_mag, align_n=align_n,
+            n_since=state.n_since, dt_since=state.dt_since, phi=state.phi, acc_sum=state.acc_sum, acc_x=state.acc_x,
+            rest_acc=state.rest_acc,
             aligned=jnp.asarray(False), started=jnp.asarray(True),
         )
 
@@ -427,7 +522,7 @@ def step(
         q=new.q,
         acc_gate=jnp.where(state.aligned, acc_gate, zero),
         mag_gate=jnp.where(state.aligned, mag_gate, zero),
-        rest=jnp.where(state.aligned, rest, zero),
+        rest=jnp.where(state.aligned, rest_gyr * new.rest_acc, zero),
         bias=new.bias,
     )
     return new, out

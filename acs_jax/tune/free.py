@@ -37,6 +37,10 @@ class FreeSet:
         bad = [n for n in self.filter if n not in known]
         if bad:
             raise ValueError(f"unknown filter parameter(s) {', '.join(bad)}; known: {', '.join(FilterParams.names())}")
+        counts = [n for n in self.filter if FilterParams.spec(n).kind == "count"]
+        if counts:
+            raise ValueError(f"{', '.join(counts)}: a whole-number setting, not fitted by gradient descent "
+                             "(compare values with `acs-jax sweep` instead)")
         badc = [n for n in self.calib if n not in CALIB_FIELDS]
         if badc:
             raise ValueError(f"unknown calibration field(s) {', '.join(badc)}; known: {', '.join(CALIB_FIELDS)}")

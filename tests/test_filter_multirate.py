@@ -1,0 +1,150 @@
+"""Multi-rate filter (``correct_every`` = N): the gyro path at every sample, the corrections
+on every N-th sample from the rotation-compensated interval mean of the accelerometer.
+
+Checked against independent answers: float64 quaternion integration of the gyro (between
+corrections nothing else may move the attitude), the analytic body-frame gravity of a
+constant-rate rotation (the interval mean must not lag), the same filter correcting at
+every sample (noise densities make the convergence rate-independent), the C build for
+other N, and real BROAD recordings.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from acs_jax.filter import FilterParams, Inputs, init, run, step
+from acs_jax.tune.free import FreeSet
+from tests.conftest import data_root, needs_data
+from tests.firmware_helpers import TOL_DEG, angle_deg, jax_run, simulate
+
+P = FilterParams.default()
+
+
+def _inputs(gyr, acc, mag, dt):
+    n = len(dt)
+    f = lambda x: jnp.asarray(np.asarray(x, np.float32))  # noqa: E731
+    return Inputs(gyr=f(gyr), acc=f(acc), mag=f(mag), temp=f(np.full(n, 25.0)), dt=f(dt), valid=jnp.ones(n, bool))
+
+
+def _wxyz(rot: Rotation) -> np.ndarray:
+    q = rot.as_quat()  # scipy: (x, y, z, w)
+    return np.concatenate([q[..., 3:], q[..., :3]], axis=-1)
+
+
+def test_count_parameter_is_validated_and_never_fitted():
+    assert FilterParams.default().values()["correct_every"] == 12
+    assert P.replace(correct_every=3).values()["correct_every"] == 3
+    for bad in (0, 2.5, -1):
+        with pytest.raises(ValueError, match="whole number"):
+            P.replace(correct_every=bad)
+    with pytest.raises(ValueError, match="not fitted by gradient descent"):
+        FreeSet(filter=("acc_noise", "correct_every"))
+
+
+def test_between_corrections_the_attitude_is_the_integrated_gyro():
+    """No correction after the start (N larger than the run): the attitude must follow the
+    float64 integral of the gyro, renormalised (and the outputs stay unit quaternions)."""
+    n, fs = 600, 200.0
+    t = np.arange(n) / fs
+    w = np.stack([1.5 * np.sin(2.0 * t), 0.8 * np.cos(1.1 * t), 2.0 * np.sin(0.7 * t + 0.3)], 1)
+    q0 = Rotation.from_euler("xyz", [10.0, -20.0, 30.0], degrees=True)
+    ref = [q0 * Rotation.from_rotvec(w[0] / fs)]  # every sample is integrated, the first too
+    for k in range(1, n):
+        ref.append(ref[-1] * Rotation.from_rotvec(w[k] / fs))
+    acc = Rotation.concatenate(ref).inv().apply([0.0, 0.0, 9.81])
+    inp = _inputs(w, acc, np.zeros((n, 3)), np.full(n, 1.0 / fs))
+    q = np.asarray(run(P.replace(correct_every=10_000), inp, use_mag=False, q0=_wxyz(q0)).q)
+    err = angle_deg(q, _wxyz(Rotation.concatenate(ref)))
+    assert err.max() < 2e-3, f"max {err.max():.2e} deg"  # float32 over 600 steps
+    assert np.abs(np.linalg.norm(q, axis=1) - 1.0).max() < 1e-6
+
+
+def test_interval_mean_is_rotation_compensated():
+    """Constant rate about a horizontal axis, gravity fixed in the earth frame: the interval
+    mean seen in the frame of the correction sample points along that sample's own body-frame
+    gravity (to second order in the interval's rotation); the plain mean lags by (n - 1)/2 samples."""
+    n_c, fs, rate = 12, 100.0, 2.0  # rad/s: 0.24 rad over one interval
+    w = np.array([rate, 0.0, 0.3])
+    rots = [Rotation.identity()]
+    for _ in range(n_c):
+        rots.append(rots[-1] * Rotation.from_rotvec(w / fs))
+    R = Rotation.concatenate(rots)
+    acc = R.inv().apply([0.0, 0.0, 9.81])
+    p = P.replace(correct_every=n_c)
+    state = init(p, q0=_wxyz(rots[0]))
+    x = _inputs(np.tile(w, (n_c + 1, 1)), acc, np.zeros((n_c + 1, 3)), np.full(n_c + 1, 1.0 / fs))
+    # sample 0 initialises the low-passes; samples 1 .. n_c make one interval
+    for k in range(n_c + 1):
+        state, _ = step(p, state, jax.tree.map(lambda leaf: leaf[k], x), use_mag=False)
+        if k == 0:  # count the interval from sample 1: restart the sums after the first sample
+            state = state.__class__(**{**state.__dict__, "n_since": jnp.zeros(()), "dt_since": jnp.zeros(()),
+                                        "phi": jnp.zeros(3), "acc_sum": jnp.zeros(3), "acc_x": jnp.zeros(3)})
+    got = np.asarray(state.lp_acc)  # lp_acc_hz = 1000 Hz: the low-pass passes the mean through
+    truth = acc[-1]
+    plain = acc[1:].mean(axis=0)
+
+    def angle(u, v):
+        return np.degrees(np.arccos(np.clip(np.dot(u, v) / np.linalg.norm(u) / np.linalg.norm(v), -1.0, 1.0)))
+
+    assert angle(plain, truth) > 5.0  # what an uncompensated mean would be off by (11 × 2 rad/s / 2 / 100 Hz)
+    assert angle(got, truth) < 0.3, f"{got} vs {truth}: {angle(got, truth):.3f} deg"
+    # the first-order rotation lengthens the vectors by mean(θ²)/2 (θ ≤ 0.24 rad): a second-order effect
+    assert abs(np.linalg.norm(got) / np.linalg.norm(truth) - 1.0) < 0.012
+
+
+def test_tilt_convergence_does_not_depend_on_the_correction_rate():
+    """Static, tilted 10° from the start attitude: the tilt error decays alike whether the
+    filter corrects at every sample or every 12th (noise densities: K/Δ is rate-free)."""
+    n, fs = 3000, 100.0
+    truth = Rotation.from_euler("xyz", [10.0, 0.0, 0.0], degrees=True)
+    acc = np.tile(truth.inv().apply([0.0, 0.0, 9.81]), (n, 1))
+    inp = _inputs(np.zeros((n, 3)), acc, np.zeros((n, 3)), np.full(n, 1.0 / fs))
+    p = P.replace(acc_noise=0.005)  # a visible time constant (seconds), as with the old defaults
+    errs = {}
+    for ce in (1, 12):
+        q = np.asarray(run(p.replace(correct_every=ce), inp, use_mag=False, q0=[1.0, 0.0, 0.0, 0.0]).q)
+        errs[ce] = angle_deg(q, np.tile(_wxyz(truth), (n, 1)))
+    for k in (300, 1000, 2999):  # 3 s, 10 s, 30 s
+        assert errs[1][k] < 9.0  # it converges at all ...
+        assert abs(errs[12][k] - errs[1][k]) < 0.1 * errs[1][k] + 0.02, (k, errs[1][k], errs[12][k])
+
+
+@pytest.mark.parametrize("ce", [1, 5])
+def test_c_matches_jax_for_other_correction_intervals(ce):
+    from acs_jax.export.host import host_filter
+
+    p = P.replace(correct_every=ce)
+    v = simulate(2000, seed=4, jitter=0.2)
+    for use_mag in (True, False):
+        f = host_filter(p, use_mag=use_mag)
+        q_c = f.run(v["gyr"], v["acc"], v["mag"], v["temp"], v["dt"])[0]
+        err = angle_deg(q_c, jax_run(p, **v, use_mag=use_mag))
+        assert err.max() <= TOL_DEG, f"correct_every={ce} use_mag={use_mag}: max {err.max():.2e} deg"
+
+
+@needs_data("broad")
+def test_correcting_every_12th_sample_costs_no_accuracy_on_broad():
+    """Real recordings (21 BROAD trials, 286 Hz): the mean total and inclination RMSE with
+    N = 12 within 0.03° of the per-sample filter's, every trial within 0.2° (measured:
+    total 1.786 → 1.787°, inclination 0.709 → 0.703°; trials move by −0.15 … +0.14°)."""
+    from acs_jax.filter.inputs import to_inputs
+    from acs_jax.io.broad import load_broad
+    from acs_jax.metrics import broad_rmse
+
+    files = sorted((data_root() / "broad").glob("*.hdf5")) + sorted((data_root() / "broad").glob("*.mat"))
+    if len(files) < 21:
+        pytest.skip(f"{len(files)} of the 21 BROAD trials under {data_root() / 'broad'}")
+    res = {1: [], 12: []}
+    for path in files:
+        rec = load_broad(path)
+        for ce in (1, 12):
+            q = np.asarray(run(P.replace(correct_every=ce), to_inputs(rec)).q)
+            r = broad_rmse(q, rec.quat_ref, rec.eval_mask)
+            res[ce].append([r["total"], r["inclination"]])
+    a, b = np.asarray(res[1]), np.asarray(res[12])
+    assert np.abs(b.mean(0) - a.mean(0)).max() < 0.03, (a.mean(0), b.mean(0))
+    assert np.abs(b - a).max() < 0.2, np.abs(b - a).max(0)
