@@ -66,7 +66,7 @@ def main() -> int:
     import numpy as np
 
     from acs_jax.batch import batch_mesh, host_batch, run_grid
-    from acs_jax.batch.kernel import chunk_metric
+    from acs_jax.batch.kernel import advance_schedule, chunk_metric, chunk_quat, shared_schedule
     from acs_jax.batch.sweep import grid_params, sweep
     from acs_jax.filter import FilterParams
 
@@ -118,33 +118,39 @@ def main() -> int:
         # after the first chunk every pair has finished coarse alignment: time the kernel
         # that real runs (run_grid) switch to then (compiled here, outside the timing)
         aligned = bool(jax.numpy.all(state.aligned))
-        state, s = chunk_metric(params, state, inp, ref, unroll=unroll, aligned=aligned)
+        sched = shared_schedule(params, state) if aligned else None  # one correction schedule: run_grid's kernel
+        state, s = chunk_metric(params, state, inp, ref, unroll=unroll, aligned=aligned, schedule=sched)
+        sched = advance_schedule(sched, Tc)
         s.n.block_until_ready()
         for n in n_chunks:
-            box = [state]
+            box = [state, sched]
 
             def go():
-                st = box[0]
+                st, sc = box
                 for _ in range(n):
-                    st, sums = chunk_metric(params, st, inp, ref, unroll=unroll, aligned=aligned)
+                    st, sums = chunk_metric(params, st, inp, ref, unroll=unroll, aligned=aligned, schedule=sc)
+                    sc = advance_schedule(sc, Tc)
                 sums.n.block_until_ready()
-                box[0] = st
+                box[:] = [st, sc]
 
             t = timed(go, repeat=2 if gpu else 5)
             rows.append({"P": P, "R": R, "B": P * R, "chunk": Tc, "unroll": unroll, "T": Tc * n, "compile_s": compile_s,
                          "aligned_kernel": aligned, "samples_per_s": P * R * Tc * n / t})
-            state = box[0]
+            state, sched = box
         print(f"  P={P} R={R} chunk={Tc} unroll={unroll}: {rows[-1]['samples_per_s']:.3g} samples/s", file=sys.stderr)
     if gpu and not q:  # one recording length of 10⁶ samples, streamed in 977 chunks of 1024
         P, R, Tc, unroll = 48, 21, 1024, 1
         params, state, inp, ref = synthetic_chunk(P, R, Tc)
         state, s = chunk_metric(params, state, inp, ref, unroll=unroll)
         aligned = bool(jax.numpy.all(state.aligned))
-        state, s = chunk_metric(params, state, inp, ref, unroll=unroll, aligned=aligned)
+        sched = shared_schedule(params, state) if aligned else None
+        state, s = chunk_metric(params, state, inp, ref, unroll=unroll, aligned=aligned, schedule=sched)
+        sched = advance_schedule(sched, Tc)
         n = 977
         t0 = time.perf_counter()
         for _ in range(n):
-            state, s = chunk_metric(params, state, inp, ref, unroll=unroll, aligned=aligned)
+            state, s = chunk_metric(params, state, inp, ref, unroll=unroll, aligned=aligned, schedule=sched)
+            sched = advance_schedule(sched, Tc)
         s.n.block_until_ready()
         t = time.perf_counter() - t0
         rows.append({"P": P, "R": R, "B": P * R, "chunk": Tc, "unroll": unroll, "T": Tc * n, "compile_s": None,
@@ -155,21 +161,23 @@ def main() -> int:
     res["best_config"] = {k: best[k] for k in ("P", "R", "B", "chunk", "unroll", "T")}
 
     # ---- filter only (like VQF's updateBatch: attitudes out, no metric), best config -------
-    from acs_jax.batch.kernel import chunk_quat
 
     P, R, Tc, unroll = best["P"], best["R"], best["chunk"], best["unroll"]
     params, state, inp, ref = placed_chunk(P, R, Tc)
     state, _ = chunk_metric(params, state, inp, ref, unroll=unroll)  # align every pair
-    state, qs = chunk_quat(params, state, inp, unroll=unroll, aligned=True)
+    sched = shared_schedule(params, state)
+    state, qs = chunk_quat(params, state, inp, unroll=unroll, aligned=True, schedule=sched)
+    sched = advance_schedule(sched, Tc)
     qs.block_until_ready()
-    box = [state]
+    box = [state, sched]
 
     def go_q():
-        st = box[0]
+        st, sc = box
         for _ in range(4):
-            st, qs = chunk_quat(params, st, inp, unroll=unroll, aligned=True)
+            st, qs = chunk_quat(params, st, inp, unroll=unroll, aligned=True, schedule=sc)
+            sc = advance_schedule(sc, Tc)
         qs.block_until_ready()
-        box[0] = st
+        box[:] = [st, sc]
 
     t = timed(go_q, repeat=2 if gpu else 5)
     res["filter_only_samples_per_s"] = P * R * Tc * 4 / t

@@ -434,6 +434,7 @@ static void reset(acs_state *s, int use_mag)
     s->c_key = 0;
     s->cache2_ok = 0;
     s->c2_key = 0;
+    s->phase = 0;
 }
 
 void acs_init(acs_state *s, int use_mag)
@@ -461,6 +462,9 @@ void acs_init_q(acs_state *s, const float q0[4], int use_mag)
     s->aligned = 1;
 }
 
+/* core.step: max(round(correct_every), 1) */
+#define ACS_CORRECT_EVERY_N (ACS_CORRECT_EVERY < 1.5f ? 1ul : (unsigned long)(ACS_CORRECT_EVERY + 0.5f))
+
 /* core.step clips rest_hold to [0, 1] */
 #define REST_HOLD (ACS_REST_HOLD < 0.0f ? 0.0f : (ACS_REST_HOLD > 1.0f ? 1.0f : ACS_REST_HOLD))
 
@@ -473,13 +477,12 @@ void acs_init_q(acs_state *s, const float q0[4], int use_mag)
  * corrections are applied in one product, followed by the step's only normalisation.
  * gyr: corrected gyro; acc: saturated raw accelerometer; mag: raw magnetometer. */
 static void filter_step(acs_state *s, const float *gyr, const float *acc, const float *mag, int use_mag,
-                        float temp, int first)
+                        float temp, int first, int do_corr)
 {
     const float dt = s->c_dt;
     const float gx = gyr[0], gy = gyr[1], gz = gyr[2]; /* copies: the inputs may point into *s */
     const float bx = s->bias[0], by = s->bias[1], bz = s->bias[2];
-    const unsigned long n_since = s->n_since + 1u;
-    const int do_corr = n_since >= (unsigned long)ACS_CORRECT_EVERY;
+    const unsigned long n_since = s->n_since + 1u; /* samples in this interval */
     const float dt_c = s->dt_since + dt; /* time since the last correction */
     float pw, px, py, pz, r00, r01, r02, r10, r11, r12, r20, r21, r22;
     float ox, oy, oz, rx, ry, rz, w, sc, nrm, tx, ty, tz = 0.0f, e0, e1, e2, f0, f1, f2;
@@ -748,6 +751,7 @@ void acs_update(acs_state *s, const float gyr[3], const float acc[3], const floa
     const int first = !s->started;
     const int use_mag = s->use_mag && mag;
     const uint32_t key = acs_bits_of(dt);
+    int wrap;
 
     /* ---- input saturation (core._saturate): finite inputs never overflow float32 */
     gi = sat3(gyr, ACS_GYR_MAX, gb);
@@ -782,8 +786,11 @@ void acs_update(acs_state *s, const float gyr[3], const float acc[3], const floa
 
     s->t = first ? 0.0f : s->t + dt;
     s->started = 1;
+    /* the correction schedule's clock: every sample, corrections when it wraps (core.step) */
+    wrap = s->phase + 1u >= (unsigned long)ACS_CORRECT_EVERY_N;
+    s->phase = wrap ? 0u : s->phase + 1u;
     if (s->aligned) {
-        filter_step(s, g, ai, mag, use_mag, temp, first);
+        filter_step(s, g, ai, mag, use_mag, temp, first, wrap);
     } else { /* while aligning, the accelerometer and magnetometer paths run at every sample */
         slow_inputs(s, ai, mag, use_mag, temp, dt, first, a, m);
         align_step(s, a, m);

@@ -47,8 +47,9 @@ typedef struct {
     float align_acc[3];  /* alignment sums */
     float align_mag[3];
     float align_n;
-    /* multi-rate: corrections every ACS_CORRECT_EVERY aligned samples */
-    unsigned long n_since; /* aligned samples since the last correction */
+    /* multi-rate: corrections when the sample clock wraps at ACS_CORRECT_EVERY */
+    unsigned long phase;   /* samples since start, modulo ACS_CORRECT_EVERY */
+    unsigned long n_since; /* aligned samples since the last correction (or alignment) */
     float dt_since;      /* time since the last correction, s */
     float phi[3];        /* rotation since the last correction, rad */
     float acc_sum[3];    /* sum of acc since the last correction, m/s^2 */

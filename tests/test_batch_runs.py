@@ -89,6 +89,44 @@ def test_sweep_pairs_equal_direct(recs, params, sweep_grid):
     assert np.abs(g.rmse_deg[0] - g.rmse_deg[1]).max() > 1e-3
 
 
+def test_shared_schedule_branch_equals_every_lane_deciding():
+    """The kernels' one-branch-per-step path (all pairs on one correction schedule) gives what
+    every lane deciding for itself (both kinds of step computed, then selected) gives."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
+    from _common import synthetic_chunk
+
+    from acs_jax.batch.kernel import advance_schedule, chunk_metric, chunk_quat, shared_schedule
+
+    params, state, inp, ref = synthetic_chunk(3, 2, 300, seed=1)
+    state, _ = chunk_metric(params, state, inp, ref)  # align every pair
+    assert bool(jnp.all(state.aligned))
+    sched = shared_schedule(params, state)
+    assert sched is not None and sched[0] == 12
+    a = jax.tree.map(lambda x: x.copy(), state)
+    sa, qa = chunk_quat(params, a, inp, aligned=True, schedule=sched)
+    sb, qb = chunk_quat(params, state, inp, aligned=True)
+    np.testing.assert_allclose(np.asarray(qa), np.asarray(qb), atol=2e-6, rtol=0)
+    assert np.array_equal(np.asarray(sa.phase), np.asarray(sb.phase))
+    assert advance_schedule(sched, 300)[1] == float(np.asarray(sb.phase).reshape(-1)[0])
+    # parameter sets on different schedules: no shared one
+    p2 = jax.tree.map(lambda x: x, params)
+    p2.raw["correct_every"] = jnp.asarray([12.0, 5.0, 12.0])
+    assert shared_schedule(p2, sb) is None
+
+
+def test_sweep_over_correct_every_equals_direct(recs, params):
+    """A sweep over the correction interval (pairs on different schedules) equals single runs."""
+    grid, points = grid_params(params, {"correct_every": np.asarray([1.0, 5.0])})
+    g = run_grid(grid, host_batch(recs), chunk=CHUNK, progress=False)
+    for i, v in enumerate(points[:, 0]):
+        r = recs[0]
+        want = direct_metric(single_q(params.replace(correct_every=int(v)), r), r)
+        np.testing.assert_allclose(g.rmse_deg[i, 0], want, rtol=2e-4, atol=1e-5)
+
+
 def test_kernel_metric_angles_equal_the_exact_ones():
     """The batch kernels' polynomial atan2 against jnp.arctan2 (acs_jax.metrics.error_angles),
     float32, over random attitude pairs from near-equal to 180° apart."""

@@ -81,7 +81,7 @@ def test_interval_mean_is_rotation_compensated():
     for k in range(n_c + 1):
         state, _ = step(p, state, jax.tree.map(lambda leaf: leaf[k], x), use_mag=False)
         if k == 0:  # count the interval from sample 1: restart the sums after the first sample
-            state = state.__class__(**{**state.__dict__, "n_since": jnp.zeros(()), "dt_since": jnp.zeros(()),
+            state = state.__class__(**{**state.__dict__, "n_since": jnp.zeros(()), "dt_since": jnp.zeros(()), "phase": jnp.zeros(()),
                                         "phi": jnp.zeros(3), "acc_sum": jnp.zeros(3), "acc_x": jnp.zeros(3)})
     got = np.asarray(state.lp_acc)  # lp_acc_hz = 1000 Hz: the low-pass passes the mean through
     truth = acc[-1]

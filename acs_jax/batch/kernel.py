@@ -32,7 +32,7 @@ from acs_jax.filter.inputs import Inputs
 from acs_jax.filter.params import FilterParams
 from acs_jax.metrics import atan2_nonneg, error_angles
 
-__all__ = ["Sums", "init_grid", "chunk_metric", "chunk_quat", "grid_step"]
+__all__ = ["Sums", "init_grid", "chunk_metric", "chunk_quat", "grid_step", "shared_schedule", "advance_schedule"]
 
 
 class Sums(eqx.Module):
@@ -49,14 +49,58 @@ def init_grid(params: FilterParams, R: int) -> State:
     return jax.tree.map(lambda a: jnp.broadcast_to(a[:, None], (a.shape[0], R) + a.shape[1:]), s)
 
 
-def grid_step(params: FilterParams, state: State, x: Inputs, use_mag: bool, coeffs=None, aligned: bool = False):
+def grid_step(params: FilterParams, state: State, x: Inputs, use_mag: bool, coeffs=None, aligned: bool = False,
+              corr_now: bool | None = None):
     """One time step of all pairs: ``params`` (P,), ``state`` (P, R, ...), ``x`` (R, ...);
-    ``coeffs`` (P, R) per-sample coefficients precomputed outside the loop (or None)."""
+    ``coeffs`` (P, R) per-sample coefficients precomputed outside the loop (or None);
+    ``corr_now`` as in :func:`acs_jax.filter.core.step`."""
     if coeffs is None:
-        inner = jax.vmap(lambda p, s, xi: step(p, s, xi, None, use_mag, aligned=aligned), in_axes=(None, 0, 0))
+        inner = jax.vmap(lambda p, s, xi: step(p, s, xi, None, use_mag, aligned=aligned, corr_now=corr_now),
+                         in_axes=(None, 0, 0))
         return jax.vmap(inner, in_axes=(0, 0, None))(params, state, x)
-    inner = jax.vmap(lambda p, s, xi, ci: step(p, s, xi, None, use_mag, ci, aligned=aligned), in_axes=(None, 0, 0, 0))
+    inner = jax.vmap(lambda p, s, xi, ci: step(p, s, xi, None, use_mag, ci, aligned=aligned, corr_now=corr_now),
+                     in_axes=(None, 0, 0, 0))
     return jax.vmap(inner, in_axes=(0, 0, None, 0))(params, state, x, coeffs)
+
+
+def shared_schedule(params: FilterParams, state: State):
+    """The correction schedule ``[correct_every, phase]`` shared by every pair, or None.
+
+    Pairs started together share it whenever they share ``correct_every`` (the schedule's
+    clock runs on every sample, padded ones too). With it the kernels branch once per step
+    for all pairs (one ``lax.cond`` on a replicated clock: no lane computes the kind of
+    step it does not take) instead of computing both in every lane. Reads concrete (host)
+    values: call it outside ``jit``; pass the result as the kernels' ``schedule``.
+    """
+    import numpy as np
+
+    n = np.round(np.asarray(jax.device_get(params.correct_every), np.float64))
+    ph = np.asarray(jax.device_get(state.phase), np.float64)
+    if not (np.all(n == n.reshape(-1)[0]) and np.all(ph == ph.reshape(-1)[0])):
+        return None
+    return np.asarray([max(float(n.reshape(-1)[0]), 1.0), float(ph.reshape(-1)[0])], np.float32)
+
+
+def advance_schedule(schedule, steps: int):
+    """The shared schedule after ``steps`` more samples (its clock counts every sample)."""
+    if schedule is None:
+        return None
+    import numpy as np
+
+    n = float(schedule[0])
+    return np.asarray([n, (float(schedule[1]) + steps) % n], np.float32)
+
+
+def _synced_step(params: FilterParams, state: State, x: Inputs, use_mag: bool, coeffs, aligned: bool, clock):
+    """:func:`grid_step`; with a shared schedule (``clock`` = [correct_every, phase], replicated)
+    one ``lax.cond`` picks the correction or the propagation-only step for all pairs."""
+    if clock is None or not aligned:
+        return grid_step(params, state, x, use_mag, coeffs, aligned), clock
+    n_every, phase = clock[0], clock[1] + 1.0
+    wrap = phase >= n_every
+    s, out = jax.lax.cond(wrap, lambda s: grid_step(params, s, x, use_mag, coeffs, True, corr_now=True),
+                          lambda s: grid_step(params, s, x, use_mag, coeffs, True, corr_now=False), state)
+    return (s, out), jnp.stack([n_every, jnp.where(wrap, 0.0, phase)])
 
 
 def chunk_coeffs(params: FilterParams, inputs: Inputs):
@@ -77,37 +121,43 @@ def _metric_sums(q, ref_q, mask):
 
 @partial(jax.jit, static_argnames=("use_mag", "unroll", "aligned"), donate_argnums=(1,))
 def chunk_metric(params: FilterParams, state: State, inputs: Inputs, ref: Reference, use_mag: bool = True,
-                 unroll: int = 1, aligned: bool = False) -> tuple[State, Sums]:
+                 unroll: int = 1, aligned: bool = False, schedule=None) -> tuple[State, Sums]:
     """Scan one chunk (inputs/ref time-major (Tc, R, ...)); returns the new state and the
-    chunk's metric :class:`Sums`. ``state`` is donated (updated in place)."""
+    chunk's metric :class:`Sums`. ``state`` is donated (updated in place). ``schedule``
+    (from :func:`shared_schedule` at this chunk's start; used with ``aligned``) lets every
+    step compute only the kind of update it is."""
     P, R = state.t.shape
     dtype = state.t.dtype
 
     inputs, coeffs = chunk_coeffs(params, inputs)
 
     def body(carry, xr):
-        s, sq, n = carry
+        s, sq, n, clock = carry
         x, c, r = xr
-        s, out = grid_step(params, s, x, use_mag, c, aligned)
+        (s, out), clock = _synced_step(params, s, x, use_mag, c, aligned, clock)
         dsq, dn = _metric_sums(out.q, r.quat, r.mask)
-        return (s, sq + dsq, n + dn), None
+        return (s, sq + dsq, n + dn, clock), None
 
-    z = (state, jnp.zeros((P, R, 3), dtype), jnp.zeros((P, R), dtype))
-    (state, sq, n), _ = jax.lax.scan(body, z, (inputs, coeffs, ref), unroll=unroll)
+    clock = None if schedule is None else jnp.asarray(schedule, jnp.float32)
+    z = (state, jnp.zeros((P, R, 3), dtype), jnp.zeros((P, R), dtype), clock)
+    (state, sq, n, _), _ = jax.lax.scan(body, z, (inputs, coeffs, ref), unroll=unroll)
     return state, Sums(sq, n)
 
 
 @partial(jax.jit, static_argnames=("use_mag", "unroll", "aligned"), donate_argnums=(1,))
 def chunk_quat(params: FilterParams, state: State, inputs: Inputs, use_mag: bool = True,
-               unroll: int = 1, aligned: bool = False) -> tuple[State, Float[Array, "Tc P R 4"]]:
+               unroll: int = 1, aligned: bool = False, schedule=None) -> tuple[State, Float[Array, "Tc P R 4"]]:
     """Scan one chunk and emit the attitude of every sample, (Tc, P, R, 4) body→ENU."""
 
 
     inputs, coeffs = chunk_coeffs(params, inputs)
 
-    def body(s, xc):
+    def body(carry, xc):
+        s, clock = carry
         x, c = xc
-        s, out = grid_step(params, s, x, use_mag, c, aligned)
-        return s, out.q
+        (s, out), clock = _synced_step(params, s, x, use_mag, c, aligned, clock)
+        return (s, clock), out.q
 
-    return jax.lax.scan(body, state, (inputs, coeffs), unroll=unroll)
+    clock = None if schedule is None else jnp.asarray(schedule, jnp.float32)
+    (state, _), qs = jax.lax.scan(body, (state, clock), (inputs, coeffs), unroll=unroll)
+    return state, qs

@@ -23,7 +23,7 @@ import numpy as np
 
 from acs_jax.batch import shard
 from acs_jax.batch.data import HostBatch, Reference
-from acs_jax.batch.kernel import chunk_metric, chunk_quat, init_grid
+from acs_jax.batch.kernel import advance_schedule, chunk_metric, chunk_quat, init_grid, shared_schedule
 from acs_jax.filter.inputs import Inputs
 from acs_jax.filter.params import FilterParams
 
@@ -119,14 +119,18 @@ def run_grid(params: FilterParams, batch: HostBatch, *, chunk: int = 4096, use_m
             n += np.asarray(s.n, np.float64)
 
     starts = range(0, batch.T, chunk)
-    aligned = False
+    aligned, sched = False, None
     with _progress(len(starts), "filter", progress) as bar:
         for start in starts:
             inp, ref = _put_inputs(*batch.chunk(start, chunk), mesh, layout)
             # once every pair has finished coarse alignment, the kernel without the
-            # alignment branch gives the same result for less work
-            aligned = aligned or bool(jnp.all(state.aligned))
-            state, sums = chunk_metric(params_d, state, inp, ref, use_mag=use_mag, unroll=unroll, aligned=aligned)
+            # alignment branch gives the same result for less work; with one correction
+            # schedule for all pairs it also computes only the kind of step each one is
+            if not aligned and bool(jnp.all(state.aligned)):
+                aligned, sched = True, shared_schedule(params_d, state)
+            state, sums = chunk_metric(params_d, state, inp, ref, use_mag=use_mag, unroll=unroll, aligned=aligned,
+                                       schedule=sched)
+            sched = advance_schedule(sched, inp.dt.shape[0])
             pending.append(sums)
             drain(max_in_flight)  # bounded queue: at most max_in_flight chunks in flight
             bar.update(1)
@@ -147,12 +151,14 @@ def run_quats(params: FilterParams, batch: HostBatch, *, chunk: int = 4096, use_
         raise ValueError("run_quats takes one parameter set; use run_grid for several")
     params_d, state, batch_p, layout, (_, R, _, _) = _prepare(params, batch, mesh, "recordings" if mesh else None)
     out = None if on_chunk else np.empty((batch.T, R, 4), np.float32)
-    aligned = False
+    aligned, sched = False, None
     with _progress(-(-batch.T // chunk), "filter", progress) as bar:
         for start in range(0, batch.T, chunk):
             inp, _ = _put_inputs(batch_p.chunk(start, chunk)[0], None, mesh, layout)
-            aligned = aligned or bool(jnp.all(state.aligned))
-            state, q = chunk_quat(params_d, state, inp, use_mag=use_mag, unroll=unroll, aligned=aligned)
+            if not aligned and bool(jnp.all(state.aligned)):
+                aligned, sched = True, shared_schedule(params_d, state)
+            state, q = chunk_quat(params_d, state, inp, use_mag=use_mag, unroll=unroll, aligned=aligned, schedule=sched)
+            sched = advance_schedule(sched, inp.dt.shape[0])
             stop = min(start + chunk, batch.T)
             qh = np.asarray(q[: stop - start, 0, :R])
             if on_chunk:

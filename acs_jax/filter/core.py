@@ -11,8 +11,10 @@ Notation: ``q`` body→ENU quaternion, ``R(q)`` its matrix, ``dt`` the sample's 
 **Multi-rate** (``correct_every`` = N): the gyro path (low-pass, calibration, propagation)
 runs at every sample; the accelerometer and magnetometer paths (their low-passes and
 calibration), the rest detector, both Kalman updates and the bias update run on every N-th
-aligned sample (and at every sample while aligning), for the time ``Δ`` since the previous
-correction (``Δ = dt`` when N = 1, which is the per-sample filter exactly). Because noise
+sample (a clock from the first sample, wrapping at N; the first interval after alignment
+may be shorter; while aligning they run at every sample), for the time ``Δ`` since the
+previous correction (``Δ = dt`` when N = 1, which is the per-sample filter exactly). Lanes
+started together share the clock, so batch kernels branch once per step for all of them. Because noise
 figures are densities (``σ² Δ``, ``σ²/Δ``) the filter behaves alike for any N; on a
 microcontroller it costs the propagation per sample plus one correction per N samples.
 Between corrections ``q ← q_p (3 − ‖q_p‖²)/2`` (one Newton step to unit norm).
@@ -140,6 +142,9 @@ class State(eqx.Module):
     acc_sum: Float[Array, "3"]  # Σ a_k since the last correction, m/s²
     acc_x: Float[Array, "3"]  # Σ φ_k × a_k since the last correction, rad·m/s²
     rest_acc: Float[Array, ""]  # accelerometer factor of the rest weight at the last correction
+    acc_gate: Float[Array, ""]  # gates of the last correction (diagnostics, Output)
+    mag_gate: Float[Array, ""]
+    phase: Float[Array, ""]  # samples since start modulo correct_every: corrections when it wraps
     aligned: Bool[Array, ""]
     started: Bool[Array, ""]
 
@@ -186,6 +191,9 @@ def init(params: FilterParams, q0: Float[Array, "4"] | None = None) -> State:
         acc_sum=z3,
         acc_x=z3,
         rest_acc=z,
+        acc_gate=z,
+        mag_gate=z,
+        phase=z,
         aligned=jnp.asarray(aligned),
         started=jnp.asarray(False),
     )
@@ -324,6 +332,7 @@ def step(
     use_mag: bool = True,
     coeffs: Coeffs | None = None,
     aligned: bool = False,
+    corr_now: bool | None = None,
 ) -> tuple[State, Output]:
     """Advance the filter by one sample (see the module docstring for the maths).
 
@@ -331,7 +340,10 @@ def step(
     is already saturated (:func:`_saturate`), as the scan drivers do for a whole chunk.
     ``aligned=True`` (static) promises that ``state`` has finished coarse alignment: the
     alignment branch is then not computed at all (same result, less work; batch kernels
-    switch to it once every state is aligned).
+    switch to it once every state is aligned). ``corr_now`` (static) promises that this
+    sample is (True) or is not (False) a correction sample (``state.phase + 1`` reaching
+    ``correct_every``): the other branch is then not computed (batch kernels whose lanes
+    share one schedule branch on it once per step); None decides per lane.
     """
     p = params
     if coeffs is None:
@@ -342,17 +354,28 @@ def step(
     dt = sample.dt
     corr = None if calib is None else (calib if isinstance(calib, Correction) else prepare(calib))
 
-    # ---- multi-rate: corrections on every ``correct_every``-th aligned sample -------------
+    # ---- multi-rate schedule: corrections when the sample clock wraps at ``correct_every`` --
     first = ~state.started
-    n_since = state.n_since + 1.0
-    do_corr = n_since >= jnp.maximum(jnp.round(p.correct_every), 1.0)  # a whole number ≥ 1
+    phase_next = state.phase + 1.0
+    wrap = phase_next >= jnp.maximum(jnp.round(p.correct_every), 1.0)  # a whole number ≥ 1
+    phase = jnp.where(wrap, 0.0, phase_next)
+    do_corr = wrap if corr_now is None else bool(corr_now)
+    n_since = state.n_since + 1.0  # samples in this interval (fewer right after alignment)
     dt_c = state.dt_since + dt  # time since the last correction (= dt when correcting every sample)
     # the accelerometer and magnetometer paths run on correction samples, on every sample
     # while aligning, and on the first sample (it initialises the low-passes)
-    slow = do_corr | first if aligned else do_corr | first | ~state.aligned
+    if do_corr is True:
+        slow = True
+    else:
+        slow = (do_corr | first) if aligned else (do_corr | first | ~state.aligned)
 
     def lp(y, x, alpha, run=True):
         return jnp.where(run, jnp.where(first, x, y + alpha * (x - y)), y)
+
+    def lp_slow(y, x, cutoff_hz):
+        if do_corr is False and aligned:  # only a first sample can touch it: no α needed
+            return jnp.where(first, x, y)
+        return lp(y, x, _alpha(cutoff_hz, dt_c), slow)
 
     # ---- gyro: low-pass, calibration, propagation (every sample) ---------------------------
     lp_gyr = lp(state.lp_gyr, sample.gyr, c.a_gyr)
@@ -378,8 +401,8 @@ def step(
     acc_mean = (acc_sum + (acc_x - _cross(phi, acc_sum))) * (1.0 / n_since)
 
     # ---- accelerometer and magnetometer low-pass at the correction rate, calibration ------
-    lp_acc = lp(state.lp_acc, acc_mean, _alpha(p.lp_acc_hz, dt_c), slow)
-    lp_mag = lp(state.lp_mag, sample.mag, _alpha(p.lp_mag_hz, dt_c), slow)
+    lp_acc = lp_slow(state.lp_acc, acc_mean, p.lp_acc_hz)
+    lp_mag = lp_slow(state.lp_mag, sample.mag, p.lp_mag_hz)
     if corr is None:
         acc, mag = lp_acc, lp_mag
     else:
@@ -402,87 +425,95 @@ def step(
         m_mean = jnp.where(have, align_mag * inv_n, mag)
         q_align = align_quat(a_mean, m_mean if use_mag else None)
 
-    # ---- rest weight at this correction (its accelerometer factor is held until the next) --
-    dev = jnp.abs(_norm3(acc) - p.gravity)
-    rest_acc = hermite_step(_REST_SHARPNESS * (1.0 - dev / p.rest_acc_threshold))
-    rest = rest_gyr * rest_acc
+    if do_corr is not False:
+        # ---- rest weight at this correction (its accelerometer factor is held until the next) --
+        dev = jnp.abs(_norm3(acc) - p.gravity)
+        rest_acc = hermite_step(_REST_SHARPNESS * (1.0 - dev / p.rest_acc_threshold))
+        rest = rest_gyr * rest_acc
 
-    # materialise q_p and R(q_p) once: XLA would otherwise recompute them inside every
-    # consumer fusion (measured on CPU: 1.7x slower kernel); a no-op for the values and gradients
-    q_p, rot = jax.lax.optimization_barrier((q_p, quat_to_matrix(q_p)))  # R(q_p), |q_p| = 1 ± 1e-9
-    cc = correction_coefficients(p, dt_c)
-    gq = p.gyr_noise**2 * dt_c
-    p_tilt = state.p_tilt + gq
-    p_yaw = state.p_yaw + gq
-    p_bias = state.p_bias + p.bias_noise**2 * dt_c
+        # materialise q_p and R(q_p) once: XLA would otherwise recompute them inside every
+        # consumer fusion (measured on CPU: 1.7x slower kernel); a no-op for the values and gradients
+        q_p, rot = jax.lax.optimization_barrier((q_p, quat_to_matrix(q_p)))  # R(q_p), |q_p| = 1 ± 1e-9
+        cc = correction_coefficients(p, dt_c)
+        gq = p.gyr_noise**2 * dt_c
+        p_tilt = state.p_tilt + gq
+        p_yaw = state.p_yaw + gq
+        p_bias = state.p_bias + p.bias_noise**2 * dt_c
 
-    # ---- roll/pitch Kalman update --------------------------------------------------------
-    f_e = _mv(rot, acc)
-    v_e = state.acc_earth_rate + (cc.e_w2 * (f_e - state.acc_earth) - cc.e_z * state.acc_earth_rate)
-    acc_earth = state.acc_earth + cc.e_h * v_e
-    inv_e = 1.0 / _norm3(acc_earth)
-    acc_gate = smooth_step(p.acc_gate_sharpness * (dev - p.acc_gate_threshold))
-    r_t = p.acc_noise**2 * cc.inv_dt * (1.0 + p.acc_gate_gain * acc_gate)
-    k_t = p_tilt / (p_tilt + r_t)
-    tx = k_t * (acc_earth[1] * inv_e)
-    ty = -k_t * (acc_earth[0] * inv_e)
-    p_tilt = (1.0 - k_t) * p_tilt
-    acc_earth = _tilt(tx, ty, acc_earth)
-    v_e = _tilt(tx, ty, v_e)
+        # ---- roll/pitch Kalman update --------------------------------------------------------
+        f_e = _mv(rot, acc)
+        v_e = state.acc_earth_rate + (cc.e_w2 * (f_e - state.acc_earth) - cc.e_z * state.acc_earth_rate)
+        acc_earth = state.acc_earth + cc.e_h * v_e
+        inv_e = 1.0 / _norm3(acc_earth)
+        acc_gate = smooth_step(p.acc_gate_sharpness * (dev - p.acc_gate_threshold))
+        r_t = p.acc_noise**2 * cc.inv_dt * (1.0 + p.acc_gate_gain * acc_gate)
+        k_t = p_tilt / (p_tilt + r_t)
+        tx = k_t * (acc_earth[1] * inv_e)
+        ty = -k_t * (acc_earth[0] * inv_e)
+        p_tilt = (1.0 - k_t) * p_tilt
+        acc_earth = _tilt(tx, ty, acc_earth)
+        v_e = _tilt(tx, ty, v_e)
 
-    # ---- yaw Kalman update ----------------------------------------------------------------
-    if use_mag:
-        m_e = _tilt(tx, ty, _mv(rot, mag))
-        delta_y = m_e[0] / jnp.sqrt(m_e[0] * m_e[0] + m_e[1] * m_e[1] + 1e-12)
-        m_norm = _norm3(mag)
-        sdip = -m_e[2] / m_norm
-        unset = state.mag_norm_ref <= 0.0  # started from q0: take the first reading as reference
-        n_ref0 = jnp.where(unset, m_norm, state.mag_norm_ref)
-        s_ref0 = jnp.where(unset, sdip, state.mag_dip_ref)
-        r_n = jnp.abs(m_norm / jnp.maximum(n_ref0, 1e-6) - 1.0)
-        r_d = jnp.abs(sdip - s_ref0)
-        g_n = smooth_step(p.mag_norm_sharpness * (r_n - p.mag_norm_threshold))
-        g_d = smooth_step(p.mag_dip_sharpness * (r_d - p.mag_dip_threshold))
-        mag_gate = g_n + g_d
-        r_y = p.mag_noise**2 * cc.inv_dt * (1.0 + p.mag_gate_gain * mag_gate)
-        k_y = p_yaw / (p_yaw + r_y)
-        tz = k_y * delta_y
-        p_yaw = (1.0 - k_y) * p_yaw
-        gam = cc.gam * (1.0 - 0.5 * mag_gate)
-        mag_norm_ref = n_ref0 + gam * (m_norm - n_ref0)
-        mag_dip_ref = s_ref0 + gam * (sdip - s_ref0)
-    else:
-        tz = jnp.zeros_like(k_t)
-        mag_gate = jnp.zeros_like(k_t)
-        mag_norm_ref, mag_dip_ref = state.mag_norm_ref, state.mag_dip_ref
+        # ---- yaw Kalman update ----------------------------------------------------------------
+        if use_mag:
+            m_e = _tilt(tx, ty, _mv(rot, mag))
+            delta_y = m_e[0] / jnp.sqrt(m_e[0] * m_e[0] + m_e[1] * m_e[1] + 1e-12)
+            m_norm = _norm3(mag)
+            sdip = -m_e[2] / m_norm
+            unset = state.mag_norm_ref <= 0.0  # started from q0: take the first reading as reference
+            n_ref0 = jnp.where(unset, m_norm, state.mag_norm_ref)
+            s_ref0 = jnp.where(unset, sdip, state.mag_dip_ref)
+            r_n = jnp.abs(m_norm / jnp.maximum(n_ref0, 1e-6) - 1.0)
+            r_d = jnp.abs(sdip - s_ref0)
+            g_n = smooth_step(p.mag_norm_sharpness * (r_n - p.mag_norm_threshold))
+            g_d = smooth_step(p.mag_dip_sharpness * (r_d - p.mag_dip_threshold))
+            mag_gate = g_n + g_d
+            r_y = p.mag_noise**2 * cc.inv_dt * (1.0 + p.mag_gate_gain * mag_gate)
+            k_y = p_yaw / (p_yaw + r_y)
+            tz = k_y * delta_y
+            p_yaw = (1.0 - k_y) * p_yaw
+            gam = cc.gam * (1.0 - 0.5 * mag_gate)
+            mag_norm_ref = n_ref0 + gam * (m_norm - n_ref0)
+            mag_dip_ref = s_ref0 + gam * (sdip - s_ref0)
+        else:
+            tz = jnp.zeros_like(k_t)
+            mag_gate = jnp.zeros_like(k_t)
+            mag_norm_ref, mag_dip_ref = state.mag_norm_ref, state.mag_dip_ref
 
-    # ---- both corrections in one product, then the step's only normalisation ----------
-    theta = jnp.stack([tx, ty, tz])
-    q_c = quat_normalize(quat_mul(quat_exp_small(theta), q_p))
+        # ---- both corrections in one product, then the step's only normalisation ----------
+        theta = jnp.stack([tx, ty, tz])
+        q_c = quat_normalize(quat_mul(quat_exp_small(theta), q_p))
 
-    # ---- gyro bias ----------------------------------------------------------------------
-    r_b = p.bias_rest_noise**2 * cc.inv_dt
-    k_b = rest * p_bias / (p_bias + r_b)
-    bias = state.bias + k_b * (gyr - state.bias) - p.bias_motion_gain * _mtv(rot, theta)
-    p_bias = (1.0 - k_b) * p_bias
+        # ---- gyro bias ----------------------------------------------------------------------
+        r_b = p.bias_rest_noise**2 * cc.inv_dt
+        k_b = rest * p_bias / (p_bias + r_b)
+        bias = state.bias + k_b * (gyr - state.bias) - p.bias_motion_gain * _mtv(rot, theta)
+        p_bias = (1.0 - k_b) * p_bias
 
     # ---- between corrections only the propagation counts ---------------------------------
-    def corr_or_keep(new_, old_):
-        return jnp.where(do_corr, new_, old_)
+    keep = dict(p_tilt=state.p_tilt, p_yaw=state.p_yaw, bias=state.bias, p_bias=state.p_bias,
+                acc_earth=state.acc_earth, acc_earth_rate=state.acc_earth_rate, mag_norm_ref=state.mag_norm_ref,
+                mag_dip_ref=state.mag_dip_ref, rest_acc=state.rest_acc, acc_gate=state.acc_gate, mag_gate=state.mag_gate,
+                phi=phi, acc_sum=acc_sum, acc_x=acc_x, n_since=n_since, dt_since=dt_c)
+    if do_corr is False:
+        upd, q_new = keep, _renormalize(q_p)
+    else:
+        z3_ = jnp.zeros_like(phi)
+        z_ = jnp.zeros_like(dt_c)
+        done = dict(p_tilt=p_tilt, p_yaw=p_yaw, bias=bias, p_bias=p_bias, acc_earth=acc_earth, acc_earth_rate=v_e,
+                    mag_norm_ref=mag_norm_ref, mag_dip_ref=mag_dip_ref, rest_acc=rest_acc,
+                    acc_gate=acc_gate.astype(dt.dtype), mag_gate=jnp.asarray(mag_gate, dt.dtype),
+                    phi=z3_, acc_sum=z3_, acc_x=z3_, n_since=z_, dt_since=z_)
+        if do_corr is True:
+            upd, q_new = done, q_c
+        else:
+            upd = {k: jnp.where(do_corr, done[k], keep[k]).astype(jnp.asarray(keep[k]).dtype) for k in keep}
+            q_new = jnp.where(do_corr, q_c, _renormalize(q_p))
 
     filtered = State(
-        q=jnp.where(do_corr, q_c, _renormalize(q_p)),
-        p_tilt=corr_or_keep(p_tilt, state.p_tilt), p_yaw=corr_or_keep(p_yaw, state.p_yaw),
-        bias=corr_or_keep(bias, state.bias), p_bias=corr_or_keep(p_bias, state.p_bias),
-        lp_gyr=lp_gyr, lp_acc=lp_acc, lp_mag=lp_mag,
-        acc_earth=corr_or_keep(acc_earth, state.acc_earth), acc_earth_rate=corr_or_keep(v_e, state.acc_earth_rate),
-        mag_norm_ref=corr_or_keep(mag_norm_ref, state.mag_norm_ref),
-        mag_dip_ref=corr_or_keep(mag_dip_ref, state.mag_dip_ref), t=t_new,
+        q=q_new, lp_gyr=lp_gyr, lp_acc=lp_acc, lp_mag=lp_mag, t=t_new,
         align_acc=state.align_acc, align_mag=state.align_mag, align_n=state.align_n,
-        n_since=jnp.where(do_corr, 0.0, n_since).astype(dt.dtype), dt_since=jnp.where(do_corr, 0.0, dt_c).astype(dt.dtype),
-        phi=corr_or_keep(jnp.zeros_like(phi), phi), acc_sum=corr_or_keep(jnp.zeros_like(acc_sum), acc_sum),
-        acc_x=corr_or_keep(jnp.zeros_like(acc_x), acc_x),
-        rest_acc=corr_or_keep(rest_acc, state.rest_acc), aligned=state.aligned, started=jnp.asarray(True),
+        phase=phase, aligned=state.aligned, started=jnp.asarray(True), **upd,
     )
 
     if aligned:
@@ -497,6 +528,7 @@ def step(
             align_acc=align_acc, align_mag=align_mag, align_n=align_n,
             n_since=jnp.zeros_like(t_new), dt_since=jnp.zeros_like(t_new), phi=jnp.zeros_like(a_mean),
             acc_sum=jnp.zeros_like(a_mean), acc_x=jnp.zeros_like(a_mean), rest_acc=jnp.zeros_like(t_new),
+            acc_gate=jnp.zeros_like(t_new), mag_gate=jnp.zeros_like(t_new), phase=phase,
             aligned=jnp.asarray(True), started=jnp.asarray(True),
         )
         aligning = State(
@@ -505,7 +537,7 @@ def step(
             mag_norm_ref=state.mag_norm_ref, mag_dip_ref=state.mag_dip_ref, t=t_new,
             align_acc=align_acc, align_mag=align_mag, align_n=align_n,
             n_since=state.n_since, dt_since=state.dt_since, phi=state.phi, acc_sum=state.acc_sum, acc_x=state.acc_x,
-            rest_acc=state.rest_acc,
+            rest_acc=state.rest_acc, acc_gate=state.acc_gate, mag_gate=state.mag_gate, phase=phase,
             aligned=jnp.asarray(False), started=jnp.asarray(True),
         )
 
@@ -516,12 +548,13 @@ def step(
         # a started-but-uninitialised state must survive an aligned q0 start: if the user gave
         # q0 (aligned from the beginning) the first sample only initialises the low-passes.
     new = jax.tree.map(lambda n_, o_: jnp.where(sample.valid, n_, o_), new, state)
+    new = eqx.tree_at(lambda s_: s_.phase, new, phase)  # the schedule's clock runs on invalid samples too
 
-    zero = jnp.zeros_like(k_t)
+    zero = jnp.zeros_like(rest_gyr)
     out = Output(
         q=new.q,
-        acc_gate=jnp.where(state.aligned, acc_gate, zero),
-        mag_gate=jnp.where(state.aligned, mag_gate, zero),
+        acc_gate=jnp.where(state.aligned, new.acc_gate, zero),
+        mag_gate=jnp.where(state.aligned, new.mag_gate, zero),
         rest=jnp.where(state.aligned, rest_gyr * new.rest_acc, zero),
         bias=new.bias,
     )
