@@ -102,8 +102,8 @@ def test_external_acceleration_raises_R():
     p_off = P.replace(acc_gate_gain=1e-6, acc_lp_earth_hz=5.0, acc_noise=0.005)
     out_on = run(p_strong, to_inputs(rec), use_mag=False)
     out_off = run(p_off, to_inputs(rec), use_mag=False)
-    # the gate is the last correction's: it sees the push within one correction interval
-    seen = (rec.t > 5 + P.values()["correct_every"] / 100.0) & (rec.t < 7)
+    # the gate is the last correction's, of the interval mean: it sees the whole push within two intervals
+    seen = (rec.t > 5 + 2 * P.values()["correct_every"] / 100.0) & (rec.t < 7)  # the interval straddling the onset sees part of it
     assert float(np.min(np.asarray(out_on.acc_gate)[seen])) > 0.9
     assert float(np.max(np.asarray(out_on.acc_gate)[rec.t < 4.5])) < 0.1
     e_on = max_err_deg(out_on.q, rec.quat_ref)

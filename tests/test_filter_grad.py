@@ -34,7 +34,8 @@ def make_problem():
 # alignment times sit between sample instants so a small step does not cross one
 ACTIVE = dict(lp_gyr_hz=40.0, lp_acc_hz=20.0, lp_mag_hz=10.0, align_settle_s=0.513, align_avg_s=0.3055,
               acc_gate_threshold=1.5, acc_gate_sharpness=2.0, mag_norm_sharpness=10.0, mag_dip_sharpness=10.0,
-              acc_lp_earth_hz=0.5, mag_ref_tau=5.0, bias_motion_gain=1e-2, rest_gyr_threshold=0.05, acc_noise=0.005)
+              acc_lp_earth_hz=0.5, mag_ref_tau=5.0, bias_motion_gain=1e-2, rest_gyr_threshold=0.05, acc_noise=0.005,
+              bias_noise=1e-3)
 
 
 def test_gradient_matches_central_differences(x64):
