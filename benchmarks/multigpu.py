@@ -40,7 +40,7 @@ def main() -> int:
     import numpy as np
 
     from acs_jax.batch import batch_mesh, host_batch, init_distributed, shard
-    from acs_jax.batch.kernel import chunk_metric
+    from acs_jax.batch.kernel import advance_schedule, chunk_metric, shared_schedule
     from acs_jax.batch.sweep import grid_params, sweep
     from acs_jax.filter import FilterParams
 
@@ -78,15 +78,21 @@ def main() -> int:
         inp = jax.tree.map(lambda a: shard.put(np.asarray(a), mesh, None), inp)
         ref = jax.tree.map(lambda a: shard.put(np.asarray(a), mesh, None), ref)
         box = [state]
-        box[0], s = chunk_metric(params, box[0], inp, ref, unroll=args.unroll)
+        box[0], s = chunk_metric(params, box[0], inp, ref, unroll=args.unroll)  # aligns every pair
+        s.n.block_until_ready()
+        # the kernel real runs switch to: no alignment branch, one correction schedule for all pairs
+        box.append(shared_schedule(params, box[0]))
+        box[0], s = chunk_metric(params, box[0], inp, ref, unroll=args.unroll, aligned=True, schedule=box[1])
+        box[1] = advance_schedule(box[1], args.chunk)
         s.n.block_until_ready()
 
         def go():
-            st = box[0]
+            st, sc = box
             for _ in range(4):
-                st, sums = chunk_metric(params, st, inp, ref, unroll=args.unroll)
+                st, sums = chunk_metric(params, st, inp, ref, unroll=args.unroll, aligned=True, schedule=sc)
+                sc = advance_schedule(sc, args.chunk)
             sums.n.block_until_ready()
-            box[0] = st
+            box[:] = [st, sc]
 
         t = timed(go, repeat=2)
         rate = args.sets * 21 * args.chunk * 4 / t
