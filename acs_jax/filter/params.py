@@ -27,7 +27,7 @@ FILTER_SPECS = (
     Spec("align_settle_s", "s", 0.0, "start-up settling time discarded before alignment (paper: 140 samples at 50 Hz = 2.8 s)", kind="real"),
     Spec("align_avg_s", "s", 0.2, "static period averaged for coarse alignment (paper: 10 samples at 50 Hz = 0.2 s): longer averages noise, needs longer rest"),
     # --- multi-rate structure -----------------------------------------------------------
-    Spec("correct_every", "samples", 12, "accelerometer/magnetometer paths and Kalman corrections once every N samples (on the rotation-compensated interval mean of the accelerometer), the gyro integrated at every sample: 1 corrects at every sample; keep the correction rate fs/N at 20 Hz or more (12 at BROAD's 286 Hz; 1-2 at 50 Hz); the microcontroller cost per sample is the propagation plus 1/N of a correction", kind="count"),
+    Spec("correct_every", "samples", 12, "accelerometer/magnetometer paths and Kalman corrections once every N samples (on the rotation-compensated interval mean of the accelerometer), the gyro integrated at every sample: 1 corrects at every sample; 12 gives 24 Hz corrections at BROAD's 286 Hz (no accuracy change there); at low rates choose fewer (a static 50 Hz unit wandered 40 % more at N = 12, 4 Hz, than at N = 1-4); the microcontroller cost per sample is the propagation plus 1/N of a correction", kind="count"),
     # --- roll/pitch Kalman filter -------------------------------------------------------
     Spec("gyr_noise", "rad/s/sqrt(Hz)", 0.004, "gyro noise density driving tilt and heading process noise: higher trusts the gyro less"),
     Spec("acc_noise", "rad*sqrt(s)", 5e-5, "accelerometer tilt measurement noise density: higher trusts gravity less (slower tilt correction)"),
