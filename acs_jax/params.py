@@ -68,7 +68,7 @@ class Spec:
             return v
         if self.kind == "count":
             if v < 1 or v != int(v) or v > 2**24:
-                raise ValueError(f"parameter {self.name} must be a whole number >= 1, got {value!r}")
+                raise ValueError(f"parameter {self.name} must be a whole number >= 1, got {v:g}")
             return v
         raise ValueError(f"unknown kind {self.kind!r} of parameter {self.name}")
 
