@@ -477,7 +477,7 @@ void acs_init_q(acs_state *s, const float q0[4], int use_mag)
  * corrections are applied in one product, followed by the step's only normalisation.
  * gyr: corrected gyro; acc: saturated raw accelerometer; mag: raw magnetometer. */
 static void filter_step(acs_state *s, const float *gyr, const float *acc, const float *mag, int use_mag,
-                        float temp, int first, int do_corr)
+                        float temp, int first, int do_corr /* the schedule's clock wrapped */)
 {
     const float dt = s->c_dt;
     const float gx = gyr[0], gy = gyr[1], gz = gyr[2]; /* copies: the inputs may point into *s */
@@ -491,7 +491,8 @@ static void filter_step(acs_state *s, const float *gyr, const float *acc, const 
     float q[4], am[3], a[3], m[3];
 
     /* ---- propagation: q_p = q (x) exp_small((w - b) h dt), not normalised; the hold h uses
-     * the rest weight of the last correction (h = 1 exactly without rest_hold) */
+     * the rest weight's gyro factor of this sample and its accelerometer factor of the last
+     * correction (h = 1 exactly without rest_hold) */
     ox = gx - bx;
     oy = gy - by;
     oz = gz - bz;
