@@ -148,3 +148,22 @@ def test_correcting_every_12th_sample_costs_no_accuracy_on_broad():
     a, b = np.asarray(res[1]), np.asarray(res[12])
     assert np.abs(b.mean(0) - a.mean(0)).max() < 0.03, (a.mean(0), b.mean(0))
     assert np.abs(b - a).max() < 0.2, np.abs(b - a).max(0)
+
+
+def test_c_state_mirror_holds_the_schedule_as_jax_does():
+    """The host binding's view of the C state (``state_fields``) matches the JAX state's
+    multi-rate fields after the same samples: clock phase, interval count and sums."""
+    from acs_jax.export.host import host_filter, state_fields
+    from acs_jax.filter.run import scan_filter
+
+    p = P.replace(correct_every=5)
+    v = simulate(303, seed=6)  # 303 = 60 whole intervals + 3 samples
+    f = host_filter(p, use_mag=True)
+    f.run(v["gyr"], v["acc"], v["mag"], v["temp"], v["dt"])
+    c = state_fields(f)
+    s, _ = scan_filter(p, _inputs(v["gyr"], v["acc"], v["mag"], v["dt"]))
+    assert c["aligned"] == 1 and bool(s.aligned)
+    assert c["phase"] == float(s.phase) == 3.0
+    assert c["n_since"] == float(s.n_since) == 3.0
+    np.testing.assert_allclose(c["acc_sum"], np.asarray(s.acc_sum), rtol=1e-5)
+    np.testing.assert_allclose(c["q"], np.asarray(s.q), atol=1e-5)

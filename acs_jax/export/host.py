@@ -194,6 +194,9 @@ class StateStruct(ctypes.Structure):
         ("acc_earth_rate", ctypes.c_float * 3),
         ("mag_norm_ref", ctypes.c_float), ("mag_dip_ref", ctypes.c_float), ("t", ctypes.c_float),
         ("align_acc", ctypes.c_float * 3), ("align_mag", ctypes.c_float * 3), ("align_n", ctypes.c_float),
+        ("phase", ctypes.c_ulong), ("n_since", ctypes.c_ulong), ("dt_since", ctypes.c_float),
+        ("phi", ctypes.c_float * 3), ("acc_sum", ctypes.c_float * 3), ("acc_x", ctypes.c_float * 3),
+        ("rest_acc", ctypes.c_float),
         ("aligned", ctypes.c_ubyte), ("started", ctypes.c_ubyte), ("use_mag", ctypes.c_ubyte),
         ("cache_ok", ctypes.c_ubyte),
     ]
@@ -202,4 +205,4 @@ class StateStruct(ctypes.Structure):
 def state_fields(f: CFilter) -> dict:
     """The filter state as a dict of NumPy float32 arrays (fields of ``acs_state``)."""
     s = StateStruct.from_buffer_copy(f.state_bytes()[: ctypes.sizeof(StateStruct)])
-    return {name: np.array(getattr(s, name), dtype=np.float32) for name, _ in StateStruct._fields_}
+    return {name: np.array(getattr(s, name), dtype=np.float32) for name, _ in StateStruct._fields_}  # counters exact below 2**24
