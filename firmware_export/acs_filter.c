@@ -462,7 +462,7 @@ void acs_init_q(acs_state *s, const float q0[4], int use_mag)
     s->aligned = 1;
 }
 
-/* core.step: max(round(correct_every), 1) */
+/* core.correction_interval: max(round(correct_every), 1) */
 #define ACS_CORRECT_EVERY_N (ACS_CORRECT_EVERY < 1.5f ? 1ul : (unsigned long)(ACS_CORRECT_EVERY + 0.5f))
 
 /* core.step clips rest_hold to [0, 1] */

@@ -24,10 +24,11 @@ from functools import partial
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 from acs_jax.batch.data import Reference
-from acs_jax.filter.core import State, _saturate, coefficients, init, step
+from acs_jax.filter.core import State, _saturate, coefficients, correction_interval, init, step
 from acs_jax.filter.inputs import Inputs
 from acs_jax.filter.params import FilterParams
 from acs_jax.metrics import atan2_nonneg, error_angles
@@ -72,21 +73,17 @@ def shared_schedule(params: FilterParams, state: State):
     step it does not take) instead of computing both in every lane. Reads concrete (host)
     values: call it outside ``jit``; pass the result as the kernels' ``schedule``.
     """
-    import numpy as np
-
-    n = np.round(np.asarray(jax.device_get(params.correct_every), np.float64))
-    ph = np.asarray(jax.device_get(state.phase), np.float64)
-    if not (np.all(n == n.reshape(-1)[0]) and np.all(ph == ph.reshape(-1)[0])):
+    n = np.asarray(jax.device_get(correction_interval(params)), np.float64).reshape(-1)
+    ph = np.asarray(jax.device_get(state.phase), np.float64).reshape(-1)
+    if not (np.all(n == n[0]) and np.all(ph == ph[0])):
         return None
-    return np.asarray([max(float(n.reshape(-1)[0]), 1.0), float(ph.reshape(-1)[0])], np.float32)
+    return np.asarray([n[0], ph[0]], np.float32)
 
 
 def advance_schedule(schedule, steps: int):
     """The shared schedule after ``steps`` more samples (its clock counts every sample)."""
     if schedule is None:
         return None
-    import numpy as np
-
     n = float(schedule[0])
     return np.asarray([n, (float(schedule[1]) + steps) % n], np.float32)
 

@@ -96,7 +96,7 @@ from acs_jax.filter.inputs import Inputs
 from acs_jax.filter.params import FilterParams
 from acs_jax.rotation import quat_exp_small, quat_mul, quat_normalize, quat_rotate, quat_to_matrix
 
-__all__ = ["State", "Output", "Coeffs", "CorrCoeffs", "coefficients", "correction_coefficients", "init", "step"]
+__all__ = ["State", "Output", "Coeffs", "CorrCoeffs", "coefficients", "correction_coefficients", "correction_interval", "init", "step"]
 
 _TWO_PI = 6.283185307179586
 _REST_SHARPNESS = 10.0  # dimensionless steepness of the rest-detection smooth steps
@@ -261,6 +261,11 @@ def coefficients(params: FilterParams, dt) -> Coeffs:
     return Coeffs(_alpha(p.lp_gyr_hz, dt))
 
 
+def correction_interval(params: FilterParams):
+    """``correct_every`` as the whole number ≥ 1 the schedule uses (the raw value rounded)."""
+    return jnp.maximum(jnp.round(params.correct_every), 1.0)
+
+
 def correction_coefficients(params: FilterParams, delta) -> CorrCoeffs:
     """:class:`CorrCoeffs` for ``delta`` seconds since the previous correction (any shape)."""
     p = params
@@ -357,7 +362,7 @@ def step(
     # ---- multi-rate schedule: corrections when the sample clock wraps at ``correct_every`` --
     first = ~state.started
     phase_next = state.phase + 1.0
-    wrap = phase_next >= jnp.maximum(jnp.round(p.correct_every), 1.0)  # a whole number ≥ 1
+    wrap = phase_next >= correction_interval(p)
     phase = jnp.where(wrap, 0.0, phase_next)
     do_corr = wrap if corr_now is None else bool(corr_now)
     n_since = state.n_since + 1.0  # samples in this interval (fewer right after alignment)
