@@ -114,6 +114,13 @@ static float hermite_step(float z)
     return (u * u) * (3.0f - 2.0f * u);
 }
 
+/* the gyro factor of the rest weight, h(k (1 - |w - b| / threshold)) (core.step's rest_gyr) */
+static float rest_gyr_factor(float ox, float oy, float oz)
+{
+    return hermite_step(ACS_REST_SHARPNESS * (1.0f - sqrtf(((ox * ox + oy * oy) + oz * oz) + 1e-12f)
+                                                     / ACS_REST_GYR_THRESHOLD));
+}
+
 /* q / |q|; the zero quaternion maps to the identity (rotation.quat_normalize) */
 static ACS_INLINE void quat_normalize(float q[4])
 {
@@ -497,8 +504,7 @@ static void filter_step(acs_state *s, const float *gyr, const float *acc, const 
     oy = gy - by;
     oz = gz - bz;
     if (REST_HOLD > 0.0f) { /* rest weight: gyro factor now x accelerometer factor of the last correction */
-        rest_g = hermite_step(ACS_REST_SHARPNESS * (1.0f - sqrtf(((ox * ox + oy * oy) + oz * oz) + 1e-12f)
-                                                              / ACS_REST_GYR_THRESHOLD));
+        rest_g = rest_gyr_factor(ox, oy, oz);
         w = 1.0f - REST_HOLD * (rest_g * s->rest_acc);
         w = w * dt;
     } else {
@@ -579,8 +585,7 @@ static void filter_step(acs_state *s, const float *gyr, const float *acc, const 
 
     /* ---- rest weight of this correction (its accelerometer factor is held until the next) */
     if (!(REST_HOLD > 0.0f)) {
-        rest_g = hermite_step(ACS_REST_SHARPNESS * (1.0f - sqrtf(((ox * ox + oy * oy) + oz * oz) + 1e-12f)
-                                                              / ACS_REST_GYR_THRESHOLD));
+        rest_g = rest_gyr_factor(ox, oy, oz);
     }
     dev = fabsf(sqrtf(((ax * ax + ay * ay) + az * az) + 1e-12f) - ACS_GRAVITY);
     s->rest_acc = hermite_step(ACS_REST_SHARPNESS * (1.0f - dev / ACS_REST_ACC_THRESHOLD));
