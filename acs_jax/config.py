@@ -27,7 +27,7 @@ from acs_jax.atomic import atomic_write
 __all__ = ["read_toml", "dump_toml", "write_toml", "load_filter_params", "save_filter_params", "REPO_ROOT", "CONFIG_DIR"]
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
-CONFIG_DIR = REPO_ROOT / "configs"
+CONFIG_DIR = Path(__file__).resolve().parent / "_configs" if (Path(__file__).resolve().parent / "_configs").is_dir() else REPO_ROOT / "configs"  # a wheel's copy (setup.py), else the checkout's
 
 
 def read_toml(path: str | Path) -> dict:

@@ -23,7 +23,7 @@ from acs_jax.filter.params import FilterParams
 
 __all__ = ["FIRMWARE_SRC", "C_SOURCES", "export_firmware", "sha256_file", "render_params_header"]
 
-FIRMWARE_SRC = REPO_ROOT / "firmware_export"
+FIRMWARE_SRC = Path(__file__).resolve().parents[1] / "_firmware" if (Path(__file__).resolve().parents[1] / "_firmware").is_dir() else REPO_ROOT / "firmware_export"  # a wheel's copy (setup.py), else the checkout's
 C_SOURCES = ("acs_filter.h", "acs_filter.c", "acs_math.h", "acs_math.c")
 
 
