@@ -17,7 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from acs_jax.cli.common import add_input_options, load_calib, load_params, note
+from acs_jax.cli.common import (add_input_options, input_files, load_calib, load_params, note,
+                                 refuse_output_over_input)
 from acs_jax.cli.main import CLIError
 
 HEADER = "t,qw,qx,qy,qz,roll_deg,pitch_deg,yaw_deg"
@@ -105,6 +106,7 @@ def main(args) -> int:
         raise CLIError(f"--out {out}: must end in .csv or .mcap")
     if out.exists() and out.is_dir():
         raise CLIError(f"--out {out}: is a directory")
+    refuse_output_over_input(out, input_files(args))
     mcap_io = None
     if out.suffix.lower() == ".mcap":  # fail before the work, not after
         from acs_jax.io.registry import mcap_module

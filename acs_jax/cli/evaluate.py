@@ -21,7 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from acs_jax.cli.common import add_input_options, load_calib, load_params, note
+from acs_jax.cli.common import (add_input_options, input_files, load_calib, load_params, note,
+                                 refuse_output_over_input)
 from acs_jax.cli.main import CLIError
 
 COMPILE_COST_SAMPLES = 200_000
@@ -140,6 +141,10 @@ def main(args) -> int:
 
     if args.batch < 1:
         raise CLIError(f"--batch {args.batch}: must be at least 1")
+    if args.json is not None:
+        if Path(args.json).is_dir():
+            raise CLIError(f"--json {args.json}: is a directory; name a file (e.g. {Path(args.json) / 'results.json'})")
+        refuse_output_over_input(args.json, input_files(args), "--json")
     params = load_params(args.params)
     calib = load_calib(args.calib)
     paths = expand_inputs(args.inputs)

@@ -83,6 +83,9 @@ def run(args) -> int:
 
     if args.out.suffix.lower() != ".csv":
         raise CLIError(f"--out {args.out}: must end in .csv")
+    from acs_jax.cli.common import input_files, refuse_output_over_input
+
+    refuse_output_over_input(args.out, input_files(args))
     rec = load_any(args.input, args.format)
     use_mag = (not args.no_mag) and rec.mag is not None
     try:

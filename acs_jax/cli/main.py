@@ -8,7 +8,11 @@ A subcommand module defines ``register(subparsers)`` that adds its parser and se
 from __future__ import annotations
 
 import argparse
+import contextlib
+import errno as _errno
 import importlib
+import os
+import signal
 import sys
 
 from acs_jax import __version__
@@ -56,7 +60,57 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+def describe_os_error(e: OSError) -> str:
+    """One line for an OS error: the path(s), the errno's meaning and its name
+    (``out/x.csv: No space left on device [ENOSPC]``)."""
+    name = _errno.errorcode.get(e.errno, "") if e.errno is not None else ""
+    what = e.strerror or (e.args[0] if e.args else type(e).__name__)
+    if e.errno is not None and not e.strerror:
+        import os
+
+        what = os.strerror(e.errno)
+    where = ""
+    if e.filename is not None:
+        where = f"{e.filename}: "
+        if getattr(e, "filename2", None) is not None:
+            where = f"{e.filename} -> {e.filename2}: "
+    return f"{where}{what}" + (f" [{name}]" if name else "")
+
+
+@contextlib.contextmanager
+def _sigint_flag():
+    """While running a command: Ctrl-C records the interrupt (:func:`acs_jax.atomic.note_interrupt`)
+    before raising KeyboardInterrupt, so one swallowed by a garbage-collector callback still
+    stops the run at the next safe point (no output is written after it)."""
+    from acs_jax.atomic import clear_interrupt, note_interrupt
+
+    def handler(signum, frame):
+        note_interrupt()
+        raise KeyboardInterrupt
+
+    old_hook = sys.unraisablehook
+
+    def hook(u):  # the swallowed KeyboardInterrupt is handled through the flag: no "Exception ignored" noise
+        if isinstance(u.exc_value, KeyboardInterrupt):
+            return
+        old_hook(u)
+
+    try:
+        old = signal.signal(signal.SIGINT, handler)
+    except ValueError:  # not the main thread: leave signals alone
+        yield
+        return
+    clear_interrupt()
+    sys.unraisablehook = hook
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+        sys.unraisablehook = old_hook
+
+
 def main(argv: list[str] | None = None) -> int:
+    as_process = argv is None  # the console entry point (tests pass argv and keep their process)
     argv = sys.argv[1:] if argv is None else argv
     # Parse only the chosen subcommand's module (fast --help of one command).
     only = next((a for a in argv if not a.startswith("-")), None)
@@ -67,14 +121,29 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 0 if not argv else 2
+    from acs_jax.atomic import interrupted
+
     try:
-        return int(args.func(args) or 0)
-    except (CLIError, RecordingError, FileNotFoundError) as e:
+        with _sigint_flag():
+            rc = int(args.func(args) or 0)
+            if interrupted():  # a Ctrl-C swallowed on the way: the run does not count
+                raise KeyboardInterrupt
+            return rc
+    except KeyboardInterrupt:
+        print(f"acs-jax {args.command}: interrupted", file=sys.stderr)
+        if as_process:
+            # leave at once: tearing the interpreter down while XLA compiles on its threads can
+            # crash (SIGSEGV); atomic writes have already removed their temporary files
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(130)
+        return 130
+    except (CLIError, RecordingError) as e:
         print(f"acs-jax {args.command}: error: {e}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+    except OSError as e:  # EROFS, ENOSPC, ENAMETOOLONG, EISDIR, EACCES, ENOENT …: one line, no traceback
+        print(f"acs-jax {args.command}: error: {describe_os_error(e)}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

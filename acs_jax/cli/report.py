@@ -61,6 +61,11 @@ def _main(args) -> int:
     from acs_jax.config import load_filter_params
     from acs_jax.report import load_peers, make_report
 
+    from acs_jax.cli.common import input_files, refuse_output_over_input
+
+    refuse_output_over_input(args.out, input_files(args))
+    if Path(args.out).exists() and not Path(args.out).is_dir():
+        raise CLIError(f"--out {args.out}: is a file; the report needs a directory")
     try:
         params = load_filter_params(args.params)
         peers = load_peers(args.peers) if args.peers else None
