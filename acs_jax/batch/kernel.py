@@ -5,7 +5,7 @@ Layout: the carried :class:`~acs_jax.filter.State` has leading axes ``(P, R)``; 
 of a chunk are time-major ``(Tc, R, ...)`` and shared by all P parameter sets (a sweep
 never copies its recordings P times). One scan step is ``vmap_P(vmap_R(step))``.
 
-Metric reduction (ACS_SPEC / BROAD, Laidig et al. 2021): with the error angles
+Metric reduction (BROAD, Laidig et al. 2021): with the error angles
 ``e_k ∈ {total, heading, inclination}`` of sample ``k`` (see :mod:`acs_jax.metrics`), the
 chunk returns ``S = Σ_k m_k e_k²`` (rad²) and ``N = Σ_k m_k`` per pair, where ``m_k`` is the
 evaluation mask (and the reference is finite). The RMSE is ``√(ΣS / ΣN)`` over all chunks,

@@ -1,4 +1,4 @@
-"""The paper's verification experiments (ACS_SPEC §6) as scenarios.
+"""The paper's verification experiments (docs/PAPER.md §6) as scenarios.
 
 All motions are minimum-jerk (:mod:`acs_jax.sim.trajectory`), so gyro, accelerometer and
 quaternion agree exactly. Angles are in the ENU convention of :mod:`acs_jax.rotation`

@@ -1,4 +1,4 @@
-"""Reproducing the paper's verification experiments (ACS_SPEC §6) in simulation.
+"""Reproducing the paper's verification experiments (docs/PAPER.md §6) in simulation.
 
 :func:`reproduce` simulates one NESL-ARS unit (drawn from the preset's spread), records the
 five experiments with it, corrects the readings with a calibration — by default the paper's
@@ -218,7 +218,7 @@ def _figure(path: Path, title: str, s: dict, show_yaw: bool = True) -> None:
 def summary_markdown(summary: dict) -> str:
     """The side-by-side table (ours vs the paper) as Markdown."""
     lines = [
-        "# Paper experiments in simulation (ACS_SPEC §6)",
+        "# Paper experiments in simulation (docs/PAPER.md §6)",
         "",
         f"Sensor preset `{summary['sensor']}`, seed {summary['seed']}, "
         f"{'quick' if summary['quick'] else 'full-length'} runs, calibration: {summary['calibration']['method']}, "

@@ -12,7 +12,7 @@ Each ``make(seconds, seed, **options)`` returns the ideal motion with annotation
 
 Common options: ``sim_hz`` (simulation rate, Hz), ``field`` ``(intensity µT, inclination °,
 declination °)`` of the local geomagnetic field, ``temp`` (°C). Earth rotation is not
-simulated (low-cost gyros cannot sense it, ACS_SPEC §4).
+simulated (low-cost gyros cannot sense it, docs/PAPER.md §4).
 """
 
 from __future__ import annotations
@@ -64,7 +64,7 @@ def static(seconds: float | None = None, seed: int = 0, sim_hz: float = 500.0, t
     return tr.build("static", _field(field), temp)
 
 
-@scenario("six_position", "six-position test: each axis up and down, static, rotations between (ACS_SPEC §3)",
+@scenario("six_position", "six-position test: each axis up and down, static, rotations between (docs/PAPER.md §3)",
           default_seconds=None)
 def six_position(seconds: float | None = None, seed: int = 0, sim_hz: float = 500.0, hold_s: float = 10.0,
                  move_s: float = 3.0, field=None, temp: float = 25.0) -> IdealMotion:

@@ -4,7 +4,7 @@ Pure JAX, differentiable in every error parameter (:class:`SensorErrors`), ``vma
 over units. For each triad (accelerometer, gyro, magnetometer), with true input ``x``
 (specific force, rate or field, body frame), ``ΔT = T − T_ref`` (true temperature)::
 
-    y₁ = M x + b + β(t) [+ G f  for the gyro]       (ACS_SPEC eqs. 1–2; β: bias random walk,
+    y₁ = M x + b + β(t) [+ G f  for the gyro]       (docs/PAPER.md §3, eqs. 1–2; β: bias random walk,
                                                      β_k = β_{k−1} + K √dt ξ; G: g-sensitivity)
     y₂ = (1 + s(ΔT)) ⊙ y₁ + c(ΔT)                   (temperature: s, c polynomials without
                                                      constant term, as in calibration.model)
