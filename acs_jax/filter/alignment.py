@@ -23,12 +23,14 @@ samples; :func:`coarse_alignment` takes both durations in seconds.
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from acs_jax.rotation import matrix_to_quat, quat_from_rpy, safe_atan2, safe_norm
+from acs_jax.filter.state import AlignSums, Attitude, Gates, LowPass, MagRefs, State, zeros_interval
+from acs_jax.rotation import matrix_to_quat, quat_from_rpy, quat_rotate, safe_atan2, safe_norm
 
-__all__ = ["align_quat", "align_rpy", "coarse_alignment", "alignment_window"]
+__all__ = ["align_quat", "align_rpy", "coarse_alignment", "alignment_window", "align_update"]
 
 
 def align_rpy(acc: Float[Array, "... 3"], mag: Float[Array, "... 3"] | None = None) -> Float[Array, "... 3"]:
@@ -104,3 +106,51 @@ def coarse_alignment(
     a = jnp.sum(acc * w[:, None], axis=0) / n
     m = None if mag is None else jnp.sum(mag * w[:, None], axis=0) / n
     return align_quat(a, m)
+
+
+# ----------------------------------------------------------------- the step's alignment part
+def _mag_refs(q, m):
+    """Field norm (µT) and sin(dip) of ``m`` seen through attitude ``q``."""
+    me = quat_rotate(q, m)
+    n = jnp.sqrt(jnp.sum(m * m) + 1e-12)
+    return n, -me[2] / n
+
+
+def align_update(p, state, prop, meas, t_new, phase, use_mag: bool):
+    """The filter step while coarse alignment runs (``p`` unwrapped parameters).
+
+    Until ``align_settle_s + align_avg_s`` seconds have passed, the corrected accelerometer
+    (and magnetometer) are summed from ``align_settle_s`` on; the output is the alignment
+    of the running means (of the current sample before averaging begins). When the time
+    is up the state is set from the means: ``q`` by :func:`align_quat`, the earth-frame
+    specific force and the magnetic references seen through it, the variances to their
+    initial values. Returns the new :class:`~acs_jax.filter.state.State`.
+    """
+    w_avg = (t_new >= p.align_settle_s).astype(t_new.dtype)
+    sums = AlignSums(acc=state.align.acc + w_avg * meas.acc, mag=state.align.mag + w_avg * meas.mag,
+                     n=state.align.n + w_avg)
+    done_now = (t_new >= p.align_settle_s + p.align_avg_s) & (sums.n > 0)
+    have = sums.n > 0
+    inv_n = 1.0 / jnp.maximum(sums.n, 1.0)
+    a_mean = jnp.where(have, sums.acc * inv_n, meas.acc)
+    m_mean = jnp.where(have, sums.mag * inv_n, meas.mag)
+    q_align = align_quat(a_mean, m_mean if use_mag else None)
+    lp = LowPass(gyr=prop.lp_gyr, acc=meas.lp_acc, mag=meas.lp_mag, acc_earth=state.lp.acc_earth,
+                 acc_earth_rate=state.lp.acc_earth_rate)
+    true = jnp.asarray(True)
+
+    # still aligning: only the attitude output, the low-passes and the sums move
+    aligning = State(att=Attitude(q=q_align, p_tilt=state.att.p_tilt, p_yaw=state.att.p_yaw, bias=state.att.bias,
+                                  p_bias=state.att.p_bias),
+                     lp=lp, mag_ref=state.mag_ref, since=state.since, gates=state.gates, align=sums, t=t_new,
+                     phase=phase, aligned=jnp.asarray(False), started=true)
+    # alignment done: attitude from the averages, references seen through it
+    n_ref, s_ref = _mag_refs(q_align, m_mean)
+    zero = jnp.zeros_like(t_new)
+    just = State(att=Attitude(q=q_align, p_tilt=p.init_tilt_std**2, p_yaw=p.init_yaw_std**2,
+                              bias=state.att.bias, p_bias=state.att.p_bias),
+                 lp=LowPass(gyr=prop.lp_gyr, acc=meas.lp_acc, mag=meas.lp_mag, acc_earth=quat_rotate(q_align, a_mean),
+                            acc_earth_rate=jnp.zeros_like(a_mean)),
+                 mag_ref=MagRefs(norm=n_ref, dip=s_ref), since=zeros_interval(zero), gates=Gates(acc=zero, mag=zero),
+                 align=sums, t=t_new, phase=phase, aligned=true, started=true)
+    return jax.tree.map(lambda a, b: jnp.where(done_now, a, b), just, aligning)

@@ -13,7 +13,7 @@ gradient-tuned sets.
 
 from __future__ import annotations
 
-from acs_jax.params import ParamSet, Spec
+from acs_jax.params import ParamSet, ParamValue, Spec
 
 __all__ = ["FilterParams", "FILTER_SPECS"]
 
@@ -26,8 +26,6 @@ FILTER_SPECS = (
     # --- coarse alignment ---------------------------------------------------------------
     Spec("align_settle_s", "s", 0.0, "start-up settling time discarded before alignment (paper: 140 samples at 50 Hz = 2.8 s)", kind="real"),
     Spec("align_avg_s", "s", 0.2, "static period averaged for coarse alignment (paper: 10 samples at 50 Hz = 0.2 s): longer averages noise, needs longer rest"),
-    # --- multi-rate structure -----------------------------------------------------------
-    Spec("correct_every", "samples", 12, "accelerometer/magnetometer paths and Kalman corrections once every N samples (on the rotation-compensated interval mean of the accelerometer), the gyro integrated at every sample: 1 corrects at every sample; 12 gives 24 Hz corrections at BROAD's 286 Hz (no accuracy change there); at low rates choose fewer (a static 50 Hz unit wandered 40 % more at N = 12, 4 Hz, than at N = 1-4); the microcontroller cost per sample is the propagation plus 1/N of a correction", kind="count"),
     # --- roll/pitch Kalman filter -------------------------------------------------------
     Spec("gyr_noise", "rad/s/sqrt(Hz)", 0.004, "gyro noise density driving tilt and heading process noise: higher trusts the gyro less"),
     Spec("acc_noise", "rad*sqrt(s)", 5e-5, "accelerometer tilt measurement noise density: higher trusts gravity less (slower tilt correction)"),
@@ -59,7 +57,40 @@ FILTER_SPECS = (
 
 
 class FilterParams(ParamSet):
-    """All tunable constants of the attitude filter; see ``FILTER_SPECS`` for units."""
+    """All tunable constants of the attitude filter, one field each (units and trade-offs
+    in ``FILTER_SPECS``). Stored as :class:`~acs_jax.params.Param` (raw, unconstrained);
+    :meth:`unwrap` gives the constrained values the filter reads. The structural settings
+    (correction schedule, 6/9-axis, dtype) are in :class:`acs_jax.filter.config.FilterConfig`."""
 
     SPECS = FILTER_SPECS
     SECTION = "filter"
+
+    lp_gyr_hz: ParamValue
+    lp_acc_hz: ParamValue
+    lp_mag_hz: ParamValue
+    gravity: ParamValue
+    align_settle_s: ParamValue
+    align_avg_s: ParamValue
+    gyr_noise: ParamValue
+    acc_noise: ParamValue
+    acc_lp_earth_hz: ParamValue
+    acc_lp_earth_damping: ParamValue
+    acc_gate_threshold: ParamValue
+    acc_gate_sharpness: ParamValue
+    acc_gate_gain: ParamValue
+    mag_noise: ParamValue
+    mag_norm_threshold: ParamValue
+    mag_norm_sharpness: ParamValue
+    mag_dip_threshold: ParamValue
+    mag_dip_sharpness: ParamValue
+    mag_gate_gain: ParamValue
+    mag_ref_tau: ParamValue
+    bias_noise: ParamValue
+    bias_rest_noise: ParamValue
+    rest_gyr_threshold: ParamValue
+    rest_acc_threshold: ParamValue
+    rest_hold: ParamValue
+    bias_motion_gain: ParamValue
+    init_tilt_std: ParamValue
+    init_yaw_std: ParamValue
+    init_bias_std: ParamValue

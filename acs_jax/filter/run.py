@@ -1,9 +1,12 @@
-"""Running the filter over whole recordings: ``lax.scan``, batches, chunks.
+"""Running the filter over whole recordings, in fixed-shape chunks (:func:`acs_jax.filter.scan.scan`).
 
-* :func:`run` — one recording (an :class:`Inputs` with a time axis), jit-compiled.
-* :func:`run_batch` — ``vmap`` of :func:`run` over a padded batch (leading axis).
-* :func:`run_chunked` — the same result as :func:`run`, computed chunk by chunk so only
-  one chunk of outputs lives on the device at a time (for 10⁶-sample recordings).
+* :func:`run` — one recording (an :class:`Inputs` with a time axis). The recording is cut
+  into chunks of ``chunk`` samples (the last padded with invalid samples), so one compiled
+  kernel serves every length and memory stays bounded: only the reducer's result (by
+  default every :class:`Output`; :class:`~acs_jax.filter.scan.Quaternions` for the attitude
+  alone) leaves the loop.
+* :func:`run_batch` — ``vmap`` over a padded batch (leading recording axis).
+* :func:`scan_filter` — the un-jitted single-shot scan (for gradients).
 """
 
 from __future__ import annotations
@@ -14,76 +17,75 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from acs_jax.calibration.model import Calibration, prepare
-from acs_jax.filter.core import Output, State, _saturate, coefficients, init, step
+from acs_jax.calibration.model import Calibration
+from acs_jax.filter.config import FilterConfig
 from acs_jax.filter.inputs import Inputs
 from acs_jax.filter.params import FilterParams
+from acs_jax.filter.scan import Outputs, scan
+from acs_jax.filter.state import Output, State, init
 
-__all__ = ["run", "run_batch", "run_chunked", "scan_filter"]
+__all__ = ["run", "run_batch", "scan_filter", "DEFAULT_CHUNK"]
+
+DEFAULT_CHUNK = 8192  # samples per compiled chunk
 
 
-def scan_filter(params: FilterParams, inputs: Inputs, calib: Calibration | None = None, use_mag: bool = True,
+def scan_filter(params: FilterParams, config: FilterConfig, inputs: Inputs, calib: Calibration | None = None,
                 q0=None, state: State | None = None) -> tuple[State, Output]:
-    """Un-jitted core: scan :func:`step` over the time axis; returns (final state, outputs)."""
-    corr = None if calib is None else prepare(calib)
-    s0 = init(params, q0) if state is None else state
-
-    # vectorised over time, outside the loop (the step's own saturation is then a no-op)
-    inputs = _saturate(inputs)
-    coeffs = coefficients(params, inputs.dt)
-
-    def body(s, xc):
-        x, c = xc
-        return step(params, s, x, corr, use_mag, c)
-
-    return jax.lax.scan(body, s0, (inputs, coeffs))
+    """Un-jitted: every output of one scan over the whole of ``inputs``; ``(final state, outputs)``."""
+    return scan(params, config, inputs, Outputs(), calib=calib, q0=q0, state=state)
 
 
-@partial(jax.jit, static_argnames=("use_mag",))
-def _run_jit(params, inputs, calib, q0, use_mag):
-    return scan_filter(params, inputs, calib, use_mag, q0)[1]
+@partial(jax.jit, static_argnames=("config", "reducer"))
+def _chunk(params, config, inputs, aux, calib, state, reducer):
+    return scan(params, config, inputs, reducer, aux, calib=calib, state=state)
 
 
-@partial(jax.jit, static_argnames=("use_mag",))
-def _run_batch_jit(params, inputs, calib, use_mag):
-    return jax.vmap(lambda x: scan_filter(params, x, calib, use_mag)[1])(inputs)
+def _pad(a, n: int, fill):
+    a = jnp.asarray(a)
+    if a.shape[0] == n:
+        return a
+    pad = jnp.broadcast_to(jnp.asarray(fill, a.dtype), (n - a.shape[0],) + a.shape[1:])
+    return jnp.concatenate([a, pad], axis=0)
 
 
-def run(params: FilterParams, inputs: Inputs, calib: Calibration | None = None, use_mag: bool = True, q0=None) -> Output:
-    """Filter one recording; returns per-sample :class:`Output` (``q`` has shape (T, 4)).
+def run(params: FilterParams, config: FilterConfig, inputs: Inputs, calib: Calibration | None = None, q0=None,
+        reducer=Outputs(), aux=None, chunk: int = DEFAULT_CHUNK, state: State | None = None,
+        return_state: bool = False):
+    """Filter one recording in chunks of ``chunk`` samples; returns the reducer's result
+    (by default an :class:`Output` with a leading time axis of the recording's length).
 
-    Jit-compiled once per input shape/dtype (the call form is normalised, so keyword and
-    positional calls share the compiled code).
-    """
-    return _run_jit(params, inputs, calib, q0, use_mag=bool(use_mag))
-
-
-def run_batch(params: FilterParams, inputs: Inputs, calib: Calibration | None = None, use_mag: bool = True) -> Output:
-    """Filter a padded batch (``inputs`` fields have a leading recording axis)."""
-    return _run_batch_jit(params, inputs, calib, use_mag=bool(use_mag))
-
-
-@partial(jax.jit, static_argnames=("use_mag",))
-def _run_from(params, inputs, calib, state, use_mag):
-    return scan_filter(params, inputs, calib, use_mag, state=state)
-
-
-def run_chunked(params: FilterParams, inputs: Inputs, calib: Calibration | None = None, use_mag: bool = True,
-                chunk: int = 65536) -> np.ndarray:
-    """Quaternions (T, 4) as NumPy, computed ``chunk`` samples at a time (bounded memory).
-
-    The last chunk is padded with invalid samples so only one shape is compiled.
+    ``aux`` (time axis first) is passed to the reducer chunk by chunk (padding has
+    ``valid = False``; a metric reducer's mask must be False there: pad ``aux`` yourself
+    or use :class:`~acs_jax.filter.scan.Reference` with NaN / False fill, done here).
     """
     T = inputs.length
-    state = init(params)
-    out = []
-    for start in range(0, T, chunk):
-        part = jax.tree.map(lambda a: a[start:start + chunk], inputs)
-        n = part.length
+    s = init(params, q0) if state is None else state
+    result = None
+    for start in range(0, max(T, 1), chunk):
+        n = min(chunk, T - start)
+        part = jax.tree.map(lambda a: a[start:start + n], inputs)
         if n < chunk:
-            pad = chunk - n
-            part = jax.tree.map(lambda a: jnp.concatenate([a, jnp.repeat(a[-1:], pad, axis=0)]), part)
-            part = Inputs(part.gyr, part.acc, part.mag, part.temp, part.dt, part.valid.at[n:].set(False))
-        state, o = _run_from(params, part, calib, state, use_mag=bool(use_mag))
-        out.append(np.asarray(o.q[:n]))
-    return np.concatenate(out, axis=0)
+            last_dt = part.dt[-1] if n else jnp.zeros((), part.dt.dtype)
+            part = Inputs(gyr=_pad(part.gyr, chunk, 0.0), acc=_pad(part.acc, chunk, 0.0), mag=_pad(part.mag, chunk, 0.0),
+                          temp=_pad(part.temp, chunk, 25.0), dt=_pad(part.dt, chunk, last_dt),
+                          valid=_pad(part.valid, chunk, False))
+        a = None
+        if aux is not None:
+            a = jax.tree.map(lambda x: x[start:start + n], aux)
+            a = jax.tree.map(lambda x: _pad(x, chunk, False if x.dtype == jnp.bool_ else jnp.nan), a)
+        s, r = _chunk(params, config, part, a, calib, s, reducer)
+        if n < chunk and isinstance(reducer, Outputs):
+            r = jax.tree.map(lambda x: x[:n], r)
+        result = r if result is None else reducer.combine(result, r)
+    return (s, result) if return_state else result
+
+
+@partial(jax.jit, static_argnames=("config", "reducer"))
+def _batch(params, config, inputs, aux, calib, reducer):
+    return jax.vmap(lambda x, a: scan(params, config, x, reducer, a, calib=calib)[1])(inputs, aux)
+
+
+def run_batch(params: FilterParams, config: FilterConfig, inputs: Inputs, calib: Calibration | None = None,
+              reducer=Outputs(), aux=None):
+    """Filter a padded batch (``inputs`` fields have a leading recording axis, then time)."""
+    return _batch(params, config, inputs, aux, calib, reducer)

@@ -1,0 +1,185 @@
+"""Corrections: what runs on every ``correct_every``-th sample, for the time ``Δ`` since the
+previous correction (``Δ = dt`` when correcting at every sample; noise figures are
+densities, so the filter behaves alike for any schedule).
+
+**Measurements.** The accelerometer interval mean ``ā`` and the magnetometer sample are
+low-passed at the correction rate (``α = 1 − exp(−2π f_c Δ)``) and calibrated
+(:func:`measure`).
+
+**Prediction.** Tilt and heading variances grow by ``σ_g² Δ`` (``σ_g`` = ``gyr_noise``), the
+bias variance by ``σ_b² Δ``. ``R = R(q_p)`` serves both updates and the bias feedback.
+
+**Roll/pitch** (:func:`tilt_update`; a scalar-covariance Kalman filter on the 2-D tilt
+error, isotropic in the horizontal plane so its 2×2 covariance stays ``p_t I``): the
+specific force is taken to the earth frame and low-passed there by a 2nd-order filter
+(cut-off ω/2π = ``acc_lp_earth_hz``, damping ζ; motion acceleration averages out while the
+gravity direction does not move), semi-implicit Euler with step ``h = min(Δ, h_max)``::
+
+    v ← v + h (ω² (R f − ā_e) − 2ζω v),   ā_e ← ā_e + h v,   u = ā_e / ‖ā_e‖
+    δ = u × e_z = (u_y, −u_x, 0)                        (sine of the tilt error)
+    d = | ‖f‖ − g |,   R_t = σ_a²/Δ · (1 + G_a · s(k_a (d − d_a))),   s(z) = ½ + ½ z/(1 + |z|)
+    K = p_t / (p_t + R_t),   θ_t = K δ,   p_t ← (1 − K) p_t
+
+(VQF low-passes in an almost-inertial frame with a 2nd-order Butterworth filter, Laidig &
+Seel 2023.) ``ā_e`` and ``v`` are turned with the correction (``x ← x + θ_t × x``).
+
+**Heading** (:func:`heading_update`; scalar Kalman filter): ``m_e = R m + θ_t × R m`` (the
+field after the tilt correction); the heading error turns its horizontal part onto north
+(+y), ``δψ = m_e,x / ‖(m_e,x, m_e,y)‖``. Disturbance from the norm and the dip,
+``r_n = |‖m‖/n_ref − 1|``, ``r_d = |sin dip − s_ref|``, ``sin dip = −m_e,z/‖m‖``::
+
+    R_ψ = σ_m²/Δ · (1 + G_m · (s(k_n (r_n − n_0)) + s(k_d (r_d − d_0))))
+
+and the references follow undisturbed readings with time constant ``mag_ref_tau``.
+
+**Both corrections in one product**, then the step's only normalisation:
+``q ← normalize(exp(θ) ⊗ q_p)``, ``θ = (θ_t,x, θ_t,y, K_ψ δψ)``.
+
+**Gyro bias** (:func:`bias_update`): at rest (weight ``w`` from ‖ω − b‖ and ``d``, each through
+a cubic step exactly 0 beyond 1.1× its threshold) a scalar Kalman update towards the
+measured rate, gain ``w p_b / (p_b + σ_r²/Δ)``; in motion an integral term
+``b ← b − k_b Rᵀ θ``.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from acs_jax.calibration.model import Correction, correct_acc, correct_mag
+from acs_jax.filter.inputs import Inputs
+from acs_jax.filter.ops import REST_SHARPNESS, alpha, correction_coefficients, hermite_step, mtv, mv, norm3, smooth_step, tilt_vec
+from acs_jax.filter.params import FilterParams
+from acs_jax.filter.propagate import Propagated
+from acs_jax.filter.state import Attitude, Gates, LowPass, MagRefs, State
+from acs_jax.rotation import quat_exp_small, quat_mul, quat_normalize, quat_to_matrix
+
+__all__ = ["Measured", "measure", "hold_measurements", "TiltResult", "tilt_update", "HeadingResult", "heading_update",
+           "bias_update", "correct"]
+
+
+class Measured(eqx.Module):
+    """Low-pass states and the calibrated accelerometer / magnetometer of this sample."""
+
+    lp_acc: Float[Array, "3"]
+    lp_mag: Float[Array, "3"]
+    acc: Float[Array, "3"]  # m/s²
+    mag: Float[Array, "3"]  # µT
+
+
+def _calibrate(corr, lp_acc, lp_mag, temp) -> Measured:
+    if corr is None:
+        return Measured(lp_acc, lp_mag, lp_acc, lp_mag)
+    return Measured(lp_acc, lp_mag, correct_acc(corr, lp_acc, temp), correct_mag(corr, lp_mag))
+
+
+def measure(p: FilterParams, state: State, prop: Propagated, x: Inputs, corr: Correction | None) -> Measured:
+    """Accelerometer (interval mean) and magnetometer low-passed at the correction rate and
+    calibrated (the first sample initialises the low-passes)."""
+    first = ~state.started
+    dt_c = prop.since.dt
+
+    def lp(y, v, cutoff_hz):
+        return jnp.where(first, v, y + alpha(cutoff_hz, dt_c) * (v - y))
+
+    return _calibrate(corr, lp(state.lp.acc, prop.acc_mean, p.lp_acc_hz), lp(state.lp.mag, x.mag, p.lp_mag_hz), x.temp)
+
+
+def hold_measurements(state: State, prop: Propagated, x: Inputs, corr: Correction | None) -> Measured:
+    """:func:`measure` between corrections of an aligned filter: only a first sample (a start
+    from a given ``q0``) touches the low-passes."""
+    first = ~state.started
+    return _calibrate(corr, jnp.where(first, prop.acc_mean, state.lp.acc), jnp.where(first, x.mag, state.lp.mag), x.temp)
+
+
+class TiltResult(eqx.Module):
+    tx: Float[Array, ""]  # tilt correction angles about east and north, rad
+    ty: Float[Array, ""]
+    p_tilt: Float[Array, ""]
+    acc_earth: Float[Array, "3"]
+    acc_earth_rate: Float[Array, "3"]
+    gate: Float[Array, ""]
+    dev: Float[Array, ""]  # | ‖f‖ − g |, m/s²
+
+
+def tilt_update(p: FilterParams, state: State, rot: Float[Array, "3 3"], acc: Float[Array, "3"], cc, p_tilt) -> TiltResult:
+    """Roll/pitch Kalman update (module docstring); ``p_tilt`` the predicted variance."""
+    dev = jnp.abs(norm3(acc) - p.gravity)
+    f_e = mv(rot, acc)
+    v_e = state.lp.acc_earth_rate + (cc.e_w2 * (f_e - state.lp.acc_earth) - cc.e_z * state.lp.acc_earth_rate)
+    acc_earth = state.lp.acc_earth + cc.e_h * v_e
+    inv_e = 1.0 / norm3(acc_earth)
+    gate = smooth_step(p.acc_gate_sharpness * (dev - p.acc_gate_threshold))
+    r_t = p.acc_noise**2 * cc.inv_dt * (1.0 + p.acc_gate_gain * gate)
+    k_t = p_tilt / (p_tilt + r_t)
+    tx = k_t * (acc_earth[1] * inv_e)
+    ty = -k_t * (acc_earth[0] * inv_e)
+    return TiltResult(tx=tx, ty=ty, p_tilt=(1.0 - k_t) * p_tilt, acc_earth=tilt_vec(tx, ty, acc_earth),
+                      acc_earth_rate=tilt_vec(tx, ty, v_e), gate=gate, dev=dev)
+
+
+class HeadingResult(eqx.Module):
+    tz: Float[Array, ""]  # heading correction about up, rad
+    p_yaw: Float[Array, ""]
+    refs: MagRefs
+    gate: Float[Array, ""]
+
+
+def heading_update(p: FilterParams, state: State, rot: Float[Array, "3 3"], mag: Float[Array, "3"], tilt: TiltResult,
+                   cc, p_yaw) -> HeadingResult:
+    """Heading Kalman update with norm/dip disturbance gating (module docstring)."""
+    m_e = tilt_vec(tilt.tx, tilt.ty, mv(rot, mag))
+    delta_y = m_e[0] / jnp.sqrt(m_e[0] * m_e[0] + m_e[1] * m_e[1] + 1e-12)
+    m_norm = norm3(mag)
+    sdip = -m_e[2] / m_norm
+    unset = state.mag_ref.norm <= 0.0  # started from q0: take the first reading as reference
+    n_ref0 = jnp.where(unset, m_norm, state.mag_ref.norm)
+    s_ref0 = jnp.where(unset, sdip, state.mag_ref.dip)
+    r_n = jnp.abs(m_norm / jnp.maximum(n_ref0, 1e-6) - 1.0)
+    r_d = jnp.abs(sdip - s_ref0)
+    g_n = smooth_step(p.mag_norm_sharpness * (r_n - p.mag_norm_threshold))
+    g_d = smooth_step(p.mag_dip_sharpness * (r_d - p.mag_dip_threshold))
+    gate = g_n + g_d
+    r_y = p.mag_noise**2 * cc.inv_dt * (1.0 + p.mag_gate_gain * gate)
+    k_y = p_yaw / (p_yaw + r_y)
+    gam = cc.gam * (1.0 - 0.5 * gate)
+    refs = MagRefs(norm=n_ref0 + gam * (m_norm - n_ref0), dip=s_ref0 + gam * (sdip - s_ref0))
+    return HeadingResult(tz=k_y * delta_y, p_yaw=(1.0 - k_y) * p_yaw, refs=refs, gate=gate)
+
+
+def bias_update(p: FilterParams, state: State, gyr, rest, rot, theta, cc, p_bias):
+    """``(b, p_b)`` after the rest-phase Kalman update and the motion-phase integral term."""
+    r_b = p.bias_rest_noise**2 * cc.inv_dt
+    k_b = rest * p_bias / (p_bias + r_b)
+    bias = state.att.bias + k_b * (gyr - state.att.bias) - p.bias_motion_gain * mtv(rot, theta)
+    return bias, (1.0 - k_b) * p_bias
+
+
+def correct(p: FilterParams, state: State, prop: Propagated, m: Measured, use_mag: bool):
+    """One correction: ``(Attitude, LowPass, MagRefs, Gates, rest_acc)`` after it."""
+    dt_c = prop.since.dt
+    dev = jnp.abs(norm3(m.acc) - p.gravity)
+    rest_acc = hermite_step(REST_SHARPNESS * (1.0 - dev / p.rest_acc_threshold))
+    rest = prop.rest_gyr * rest_acc
+    # materialise q_p and R(q_p) once: XLA would otherwise recompute them inside every
+    # consumer fusion (measured on CPU: 1.7x slower kernel); a no-op for values and gradients
+    q_p, rot = jax.lax.optimization_barrier((prop.q_p, quat_to_matrix(prop.q_p)))
+    cc = correction_coefficients(p, dt_c)
+    gq = p.gyr_noise**2 * dt_c
+    tilt = tilt_update(p, state, rot, m.acc, cc, state.att.p_tilt + gq)
+    if use_mag:
+        head = heading_update(p, state, rot, m.mag, tilt, cc, state.att.p_yaw + gq)
+        tz, p_yaw, refs, mag_gate = head.tz, head.p_yaw, head.refs, head.gate
+    else:
+        tz = jnp.zeros_like(tilt.tx)
+        p_yaw, refs, mag_gate = state.att.p_yaw + gq, state.mag_ref, jnp.zeros_like(tilt.tx)
+    theta = jnp.stack([tilt.tx, tilt.ty, tz])
+    q_c = quat_normalize(quat_mul(quat_exp_small(theta), q_p))
+    bias, p_bias = bias_update(p, state, prop.gyr, rest, rot, theta, cc, state.att.p_bias + p.bias_noise**2 * dt_c)
+    dtype = dt_c.dtype
+    att = Attitude(q=q_c, p_tilt=tilt.p_tilt, p_yaw=p_yaw, bias=bias, p_bias=p_bias)
+    lp = LowPass(gyr=prop.lp_gyr, acc=m.lp_acc, mag=m.lp_mag, acc_earth=tilt.acc_earth, acc_earth_rate=tilt.acc_earth_rate)
+    gates = Gates(acc=tilt.gate.astype(dtype), mag=jnp.asarray(mag_gate, dtype))
+    return att, lp, refs, gates, rest_acc.astype(dtype)
