@@ -30,11 +30,18 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Recording", "RecordingError"]
+__all__ = ["Recording", "RecordingError", "default_max_gap", "find_gaps", "split_at_gaps"]
 
 
 class RecordingError(ValueError):
-    """Bad input data: the message names the file (if any) and the problem in one line."""
+    """Bad input data: the message names the file (if any) and the problem in one line.
+
+    ``hint``: optional further lines (a ready-to-use ``--format`` mapping, say) that the
+    command line prints below the error line."""
+
+    def __init__(self, *args, hint: str | None = None):
+        super().__init__(*args)
+        self.hint = hint
 
 
 @dataclass(frozen=True)
@@ -131,3 +138,43 @@ class Recording:
                 raise RecordingError(f"{self.source or self.name}: field {name} has shape {a.shape}, expected ({n},)")
         if self.frame not in ("enu", "ned"):
             raise RecordingError(f"{self.source or self.name}: frame must be 'enu' or 'ned', got {self.frame!r}")
+
+
+# ----------------------------------------------------------------------------- time-stamp gaps
+GAP_MIN_S = 1.0  # default gap limit: max(GAP_MIN_S, GAP_FACTOR × median dt)
+GAP_FACTOR = 50.0
+
+
+def default_max_gap(t) -> float:
+    """The default longest accepted time step (s): ``max(1 s, 50 × median dt)``."""
+    t = np.asarray(t, np.float64)
+    if t.shape[0] < 2:
+        return GAP_MIN_S
+    return float(max(GAP_MIN_S, GAP_FACTOR * float(np.median(np.diff(t)))))
+
+
+def find_gaps(t, max_gap_s: float | None = None) -> np.ndarray:
+    """Indices ``k`` (0-based) of the samples that follow a gap: ``t[k] − t[k−1] > max_gap_s``
+    (default :func:`default_max_gap`)."""
+    t = np.asarray(t, np.float64)
+    lim = default_max_gap(t) if max_gap_s is None else float(max_gap_s)
+    if not lim > 0:
+        raise ValueError(f"max_gap_s must be positive, got {max_gap_s}")
+    return np.flatnonzero(np.diff(t) > lim) + 1
+
+
+def split_at_gaps(rec: Recording, max_gap_s: float | None = None) -> list[Recording]:
+    """``rec`` cut into pieces at every time-stamp gap longer than ``max_gap_s`` (default
+    :func:`default_max_gap`): a filter run over each piece starts afresh (re-aligns) instead
+    of integrating one gyro sample over the whole gap. The pieces, concatenated, are ``rec``;
+    a recording without gaps is returned as ``[rec]``. Pieces are named ``name#1``, ``name#2`` …
+    and carry ``extras["segment"] = (start, stop)`` (sample indices in ``rec``)."""
+    cuts = find_gaps(rec.t, max_gap_s)
+    if cuts.size == 0:
+        return [rec]
+    bounds = [0, *cuts.tolist(), rec.n]
+    out = []
+    for j, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])):
+        piece = rec.slice(a, b)
+        out.append(piece.replace(name=f"{rec.name}#{j + 1}", extras={**rec.extras, "segment": (a, b)}))
+    return out

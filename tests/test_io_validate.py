@@ -117,7 +117,7 @@ def test_nan_and_inf_rows_named(tmp_path, fix_lines):
     assert "Inf in column mag_z at line 21" in _err(_write(tmp_path, lines, "inf.csv"))
     lines = list(fix_lines[:200])
     lines[30] = _set(lines[30], 5, "")
-    assert "NaN in column acc_y at line 31" in _err(_write(tmp_path, lines, "empty_cell.csv"))
+    assert "empty cell at row 30 column acc_y (line 31)" in _err(_write(tmp_path, lines, "empty_cell.csv"))  # D18
 
 
 def test_many_nan_rows_are_summarised():

@@ -25,6 +25,76 @@ def add_input_options(p: argparse.ArgumentParser) -> None:
                    help="ignore the magnetometer (6-axis mode: roll and pitch absolute, yaw from the gyro only)")
     p.add_argument("--imu-topic", metavar="T", default=None, help="MCAP only: topic of the IMU messages (default: auto)")
     p.add_argument("--mag-topic", metavar="T", default=None, help="MCAP only: topic of the magnetometer messages (default: auto)")
+    add_data_options(p)
+
+
+MAG_UNITS = ("uT", "gauss", "nT", "mT", "T", "au", "direction")
+
+
+def add_data_options(p: argparse.ArgumentParser) -> None:
+    """Options about the input data itself: magnetometer unit, time-stamp repair, gap limit."""
+    p.add_argument("--mag-units", metavar="U", default=None, choices=MAG_UNITS,
+                   help="unit of the magnetometer numbers, overriding the layout's: uT, gauss, nT, mT, T, or au "
+                        "(alias direction) for direction-only / normalised data in arbitrary units")
+    p.add_argument("--repair-timestamps", action="store_true",
+                   help="drop samples whose time stamp repeats the previous one (e.g. millisecond rounding), with a "
+                        "warning and a count, instead of refusing the file")
+    p.add_argument("--max-gap", metavar="SECONDS", type=float, default=None,
+                   help="longest accepted step between time stamps (default: max(1 s, 50 x the median step)); "
+                        "longer gaps are refused (see --on-gap)")
+
+
+def add_gap_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--on-gap", choices=("error", "split"), default="error",
+                   help="a time-stamp gap longer than --max-gap: error (default), or split the run there and let "
+                        "the filter start again (re-align) after the gap; output rows stay one per input sample")
+
+
+def load_input(path, args, *, validate: bool = True):
+    """Load one recording with the options of :func:`add_input_options`; notes any warnings the
+    loader left (``extras["warnings"]``: repaired time stamps, a transposed dataset …)."""
+    from acs_jax.io import load_recording
+
+    kw = {}
+    if getattr(args, "mag_units", None) is not None:
+        kw["mag_units"] = args.mag_units
+    if getattr(args, "repair_timestamps", False):
+        kw["repair_timestamps"] = True
+    rec = load_recording(path, getattr(args, "format", None), imu_topic=getattr(args, "imu_topic", None),
+                         mag_topic=getattr(args, "mag_topic", None), validate=validate, **kw)
+    for w in rec.extras.get("warnings", ()):
+        note(f"warning: {w}")
+    return rec
+
+
+def check_max_gap(args) -> float | None:
+    v = getattr(args, "max_gap", None)
+    if v is not None and not (v > 0 and v < float("inf")):
+        raise CLIError(f"--max-gap {v}: must be a positive number of seconds")
+    return v
+
+
+def gap_segments(rec, args) -> list:
+    """The recording as one piece, or cut at its time-stamp gaps (``--on-gap split``); with
+    ``--on-gap error`` (the default) a gap is a :class:`CLIError` naming the rows."""
+    from acs_jax.recording import default_max_gap, find_gaps, split_at_gaps
+
+    lim = check_max_gap(args)
+    lim = default_max_gap(rec.t) if lim is None else lim
+    gaps = find_gaps(rec.t, lim)
+    if gaps.size == 0:
+        return [rec]
+    where = rec.source or rec.name
+    shown = ", ".join(f"{rec.t[k] - rec.t[k - 1]:.3g} s before row {k + 1} (t = {rec.t[k]:.6g} s)" for k in gaps[:5])
+    more = f" and {gaps.size - 5} more" if gaps.size > 5 else ""
+    if getattr(args, "on_gap", "error") != "split":
+        hint = "--on-gap split to restart the filter after each gap" if hasattr(args, "on_gap") else \
+            "split the file, or run `acs-jax estimate --on-gap split`"
+        raise CLIError(f"{where}: {gaps.size} time-stamp gap(s) longer than --max-gap {lim:g} s: {shown}{more} "
+                       f"(rows count data samples from 1; {hint}, or raise --max-gap)")
+    note(f"warning: {where}: {gaps.size} time-stamp gap(s) longer than {lim:g} s ({shown}{more}); "
+         f"the filter restarts after each ({gaps.size + 1} pieces)")
+    return split_at_gaps(rec, lim)
 
 
 def load_params(path):

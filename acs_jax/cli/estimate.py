@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from acs_jax.cli.common import (add_input_options, input_files, load_calib, load_params, note,
-                                 refuse_output_over_input)
+from acs_jax.cli.common import (add_gap_option, add_input_options, check_max_gap, gap_segments, input_files,
+                                 load_calib, load_input, load_params, note, refuse_output_over_input)
 from acs_jax.cli.main import CLIError
 
 HEADER = "t,qw,qx,qy,qz,roll_deg,pitch_deg,yaw_deg"
@@ -34,6 +34,7 @@ def register(subparsers) -> None:
     )
     p.add_argument("input", metavar="INPUT", help="recording file (.hdf5/.mat BROAD, .csv, .npz, .mcap)")
     add_input_options(p)
+    add_gap_option(p)
     p.add_argument("--frame", choices=("enu", "ned"), default="enu",
                    help="earth frame of the output quaternion and angles (ENU: yaw counter-clockwise from east; "
                         "NED: yaw clockwise from north); default enu")
@@ -99,8 +100,6 @@ def write_attitude_csv(path, table: np.ndarray, block: int = 8192) -> None:
 
 
 def main(args) -> int:
-    from acs_jax.io import load_recording
-
     out = Path(args.out)
     if out.suffix.lower() not in (".csv", ".mcap"):
         raise CLIError(f"--out {out}: must end in .csv or .mcap")
@@ -112,14 +111,16 @@ def main(args) -> int:
         from acs_jax.io.registry import mcap_module
 
         mcap_io = mcap_module(f"--out {out}")
+    check_max_gap(args)
     params = load_params(args.params)
     calib = load_calib(args.calib)
-    rec = load_recording(args.input, args.format, imu_topic=args.imu_topic, mag_topic=args.mag_topic)
+    rec = load_input(args.input, args)
     use_mag = not args.no_mag
     if use_mag and not rec.has_mag:
         note(f"{rec.source or rec.name}: no magnetometer; running 6-axis (roll/pitch absolute, yaw from the gyro)")
         use_mag = False
-    q = estimate_quat(rec, params, calib, use_mag)
+    pieces = gap_segments(rec, args)  # [rec], or the pieces between time-stamp gaps (--on-gap split)
+    q = np.concatenate([estimate_quat(r, params, calib, use_mag) for r in pieces])
     if not np.all(np.isfinite(q)):
         raise CLIError(f"{rec.source or rec.name}: the filter produced non-finite attitudes (check --params/--calib)")
     if mcap_io is not None:

@@ -21,9 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
-from acs_jax.cli.common import (add_input_options, input_files, load_calib, load_params, note,
-                                 refuse_output_over_input)
+from acs_jax.cli.common import (add_input_options, check_max_gap, gap_segments, input_files, load_calib,
+                                 load_input, load_params, note, refuse_output_over_input)
 from acs_jax.cli.main import CLIError
+from acs_jax.recording import RecordingError
 
 COMPILE_COST_SAMPLES = 200_000
 _SUFFIXES = (".hdf5", ".h5", ".mat", ".csv", ".npz", ".mcap")
@@ -46,21 +47,50 @@ def register(subparsers) -> None:
     p.set_defaults(func=main)
 
 
-def expand_inputs(items) -> list[Path]:
-    """Files as given; directories replaced by their recording files (sorted)."""
-    out: list[Path] = []
+def expand_inputs(items, with_origin: bool = False) -> list:
+    """Files as given; directories replaced by their recording files (sorted). With
+    ``with_origin``: ``(path, from_directory)`` pairs (files found in a directory that are
+    not recordings are skipped with a warning, files named explicitly are errors)."""
+    out: list = []
     for it in items:
         p = Path(it)
         if p.is_dir():
             found = sorted(f for f in p.iterdir() if f.is_file() and f.suffix.lower() in _SUFFIXES)
             if not found:
                 raise CLIError(f"{p}: directory holds no recordings ({', '.join(_SUFFIXES)})")
-            out += found
+            out += [(f, True) for f in found]
         elif not p.exists():
             raise CLIError(f"{p}: no such file")
         else:
-            out.append(p)
-    return out
+            out.append((p, False))
+    return out if with_origin else [p for p, _ in out]
+
+
+def prepare_reference(r, p):
+    """The recording with its reference in ENU, rows that are not unit quaternions masked out
+    (:func:`acs_jax.io.validate.clean_reference`, with a warning counting them); a
+    :class:`CLIError` if none is left to evaluate."""
+    from acs_jax.io.validate import QUAT_NORM_TOL, clean_reference
+
+    if not r.has_ref:
+        raise CLIError(f"{p}: no reference orientation to evaluate against (needs quat_ref / qw,qx,qy,qz columns)")
+    r, bad = clean_reference(r)
+    if bad:
+        note(f"warning: {p}: {bad} of {r.n} reference rows are not unit quaternions (|‖q‖ − 1| > {QUAT_NORM_TOL:g}, "
+             "e.g. all zero): not reference, left out of the metric")
+    if r.frame != "enu":
+        from acs_jax.rotation import ned_to_enu
+
+        r = r.replace(quat_ref=np.asarray(ned_to_enu(np.asarray(r.quat_ref, np.float32)), np.float64), frame="enu")
+    if not np.any(evaluated(r)):
+        raise CLIError(f"{p}: no valid reference samples inside the evaluation mask (all missing, non-finite or "
+                       "not unit quaternions)")
+    return r
+
+
+def evaluated(r) -> np.ndarray:
+    """The samples the metric is computed over: inside the mask, with a finite reference."""
+    return r.mask() & np.all(np.isfinite(r.quat_ref), axis=1)
 
 
 def length_buckets(lengths, compile_cost: int = COMPILE_COST_SAMPLES) -> list[int]:
@@ -116,7 +146,8 @@ def evaluate_recordings(recs, params, calib=None, use_mag: bool = True, batch: i
                 for j, k in enumerate(part):
                     r = recs[k]
                     m = broad_rmse(q[j, :r.n], r.quat_ref, r.mask())
-                    results[k] = {"name": r.name, "source": r.source, "n": r.n, "mode": "9D" if mode_mag else "6D", **m}
+                    results[k] = {"name": r.name, "source": r.source, "n": r.n, "n_eval": int(np.sum(evaluated(r))),
+                                  "mode": "9D" if mode_mag else "6D", **m}
                 if progress is not None:
                     progress.update(len(part))
     return results
@@ -126,7 +157,7 @@ def format_table(results: list[dict], mean: dict) -> str:
     w = max([len(r["name"]) for r in results] + [10])
     lines = [f"{'recording':<{w}}  mode  samples  total_deg  heading_deg  inclination_deg"]
     for r in results:
-        lines.append(f"{r['name']:<{w}}  {r['mode']:<4}  {r['n']:>7d}  {r['total']:9.3f}  {r['heading']:11.3f}  "
+        lines.append(f"{r['name']:<{w}}  {r['mode']:<4}  {r.get('n_eval', r['n']):>7d}  {r['total']:9.3f}  {r['heading']:11.3f}  "
                      f"{r['inclination']:15.3f}")
     lines.append(f"{'mean (' + str(len(results)) + ')':<{w}}  {'':<4}  {'':>7}  {mean['total']:9.3f}  {mean['heading']:11.3f}  "
                  f"{mean['inclination']:15.3f}")
@@ -137,7 +168,6 @@ def main(args) -> int:
     from tqdm import tqdm
 
     from acs_jax.atomic import atomic_write
-    from acs_jax.io import load_recording
 
     if args.batch < 1:
         raise CLIError(f"--batch {args.batch}: must be at least 1")
@@ -147,19 +177,22 @@ def main(args) -> int:
         refuse_output_over_input(args.json, input_files(args), "--json")
     params = load_params(args.params)
     calib = load_calib(args.calib)
-    paths = expand_inputs(args.inputs)
+    check_max_gap(args)
+    paths = expand_inputs(args.inputs, with_origin=True)
     recs = []
-    for p in tqdm(paths, desc="loading", unit="file", file=sys.stderr, disable=len(paths) < 2):
-        r = load_recording(p, args.format, imu_topic=args.imu_topic, mag_topic=args.mag_topic)
-        if not r.has_ref:
-            raise CLIError(f"{p}: no reference orientation to evaluate against (needs quat_ref / qw,qx,qy,qz columns)")
-        if r.frame != "enu":
-            from acs_jax.rotation import ned_to_enu
-
-            r = r.replace(quat_ref=np.asarray(ned_to_enu(np.asarray(r.quat_ref, np.float32)), np.float64), frame="enu")
-        if not np.any(r.mask() & np.all(np.isfinite(r.quat_ref), axis=1)):
-            raise CLIError(f"{p}: no finite reference samples inside the evaluation mask")
+    for p, from_dir in tqdm(paths, desc="loading", unit="file", file=sys.stderr, disable=len(paths) < 2):
+        try:
+            r = load_input(p, args)
+            gap_segments(r, args)  # refuses time-stamp gaps (estimate --on-gap split restarts the filter)
+            r = prepare_reference(r, p)
+        except (CLIError, RecordingError) as e:
+            if not from_dir:
+                raise
+            note(f"warning: skipping {p}: {e}")
+            continue
         recs.append(r)
+    if not recs:
+        raise CLIError(f"no recordings with a reference to evaluate in {', '.join(map(str, args.inputs))}")
     use_mag = not args.no_mag
     no_mag = [r.name for r in recs if not r.has_mag]
     if use_mag and no_mag:

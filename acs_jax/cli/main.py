@@ -140,6 +140,8 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except (CLIError, RecordingError) as e:
         print(f"acs-jax {args.command}: error: {e}", file=sys.stderr)
+        if getattr(e, "hint", None):
+            print(e.hint, file=sys.stderr)
         return 2
     except OSError as e:  # EROFS, ENOSPC, ENAMETOOLONG, EISDIR, EACCES, ENOENT …: one line, no traceback
         print(f"acs-jax {args.command}: error: {describe_os_error(e)}", file=sys.stderr)

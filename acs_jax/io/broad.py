@@ -64,6 +64,18 @@ def load_broad(path: str | Path, validate: bool = True) -> Recording:
     else:
         raise RecordingError(f"{path}: BROAD trials are .hdf5 or .mat files")
     fs = d["sampling_rate"]
+    if not np.isfinite(fs) or fs <= 0:
+        raise RecordingError(f"{path}: sampling_rate = {fs:g}: must be a positive number of Hz")
+    notes = []
+    for key, width in (("imu_gyr", 3), ("imu_acc", 3), ("imu_mag", 3), ("opt_quat", 4)):
+        a = np.asarray(d[key])
+        if a.ndim != 2 or width not in a.shape:
+            raise RecordingError(f"{path}: {key} has shape {a.shape}; expected (N, {width})")
+        if a.shape[1] != width and a.shape[0] == width:  # stored as (3, N): MATLAB / column-major writers
+            d[key] = a.T
+            notes.append(f"{key} {a.shape}")
+    if notes:
+        notes = [f"{path}: transposed {', '.join(notes)} to (N, 3)/(N, 4) (stored as rows of samples' axes)"]
     n = d["imu_gyr"].shape[0]
     if n == 0:
         raise RecordingError(f"{path}: empty trial")
@@ -82,7 +94,7 @@ def load_broad(path: str | Path, validate: bool = True) -> Recording:
         name=path.stem,
         frame="enu",
         source=str(path),
-        extras=extras,
+        extras={**extras, **({"warnings": notes} if notes else {})},
     )
     if validate:
         from acs_jax.io.validate import validate as _validate

@@ -47,6 +47,7 @@ line numbers (1-based, as an editor shows them).
 from __future__ import annotations
 
 import csv as _csv
+import dataclasses
 import io
 import math
 from dataclasses import dataclass, field
@@ -63,8 +64,11 @@ __all__ = ["CsvFormat", "load_csv", "save_csv", "read_mapping", "DEFAULT_FORMAT"
 STANDARD_GRAVITY = 9.80665
 _GYR = {"rad/s": 1.0, "deg/s": math.pi / 180.0}
 _ACC = {"m/s2": 1.0, "m/s^2": 1.0, "m/s²": 1.0, "g": STANDARD_GRAVITY}
-_MAG = {"ut": 1.0, "µt": 1.0, "gauss": 100.0, "g": 100.0, "nt": 1e-3, "mt": 1e3, "t": 1e6}
+_MAG = {"ut": 1.0, "µt": 1.0, "gauss": 100.0, "g": 100.0, "nt": 1e-3, "mt": 1e3, "t": 1e6,
+        "au": None, "direction": None}  # None: arbitrary units (direction only), scaled to a nominal norm
 _TIME = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "µs": 1e-6, "ns": 1e-9}
+_FORMAT_KEYS = ("name", "delimiter", "decimal", "skip_rows", "header", "sample_rate", "rate_hz", "frame")
+_UNIT_KEYS = ("time", "gyr", "acc", "mag", "temp")
 _FIELDS = {"t": 1, "gyr": 3, "acc": 3, "mag": 3, "temp": 1, "quat": 4, "eval_mask": 1}
 
 
@@ -78,6 +82,7 @@ class CsvFormat:
     header: bool = True
     sample_rate: float | None = None
     frame: str = "enu"
+    decimal: str = "."  # "," for decimal commas (1,5); then the delimiter is not ","
     columns: dict[str, list[Any]] = field(default_factory=dict)
     units: dict[str, str] = field(default_factory=dict)
     optional: frozenset[str] = frozenset()  # fields used only if all their columns are present
@@ -121,6 +126,11 @@ def mapping_from_dict(d: Mapping[str, Any], source: str = "mapping") -> CsvForma
     if unknown:
         raise RecordingError(f"{source}: unknown table(s) {', '.join(sorted(unknown))} (expected format, columns, units)")
     fmt = dict(d.get("format", {}))
+    for table, known in (("format", _FORMAT_KEYS), ("units", _UNIT_KEYS)):
+        extra = set(dict(d.get(table, {}))) - set(known)
+        if extra:
+            raise RecordingError(f"{source}: unknown key(s) {', '.join(f'{table}.{k}' for k in sorted(extra))} "
+                                 f"(known: {', '.join(known)})")
     cols_in = dict(d.get("columns", {}))
     units = {k: str(v) for k, v in dict(d.get("units", {})).items()}
     cols: dict[str, list] = {}
@@ -139,26 +149,42 @@ def mapping_from_dict(d: Mapping[str, Any], source: str = "mapping") -> CsvForma
         for c in v:
             if header and not isinstance(c, str):
                 raise RecordingError(f"{source}: columns.{k} must be column names when header = true")
-            if not header and not isinstance(c, int):
+            if not header and (not isinstance(c, int) or isinstance(c, bool)):
                 raise RecordingError(f"{source}: columns.{k} must be 0-based column indices when header = false")
+            if not header and c < 0:
+                raise RecordingError(f"{source}: columns.{k} = {v}: column index {c} is negative "
+                                     "(indices are 0-based from the first column; negative ones are not allowed)")
     delim = str(fmt.get("delimiter", ","))
     delim = "\t" if delim in ("\\t", "tab") else delim
     if len(delim) != 1:
         raise RecordingError(f"{source}: format.delimiter must be one character, got {delim!r}")
-    sr = fmt.get("sample_rate")
+    sr = fmt.get("sample_rate", fmt.get("rate_hz"))
+    if sr is not None:
+        if isinstance(sr, bool) or not isinstance(sr, (int, float)) or not math.isfinite(sr) or sr <= 0:
+            raise RecordingError(f"{source}: format.sample_rate = {sr!r}: must be a positive number of Hz")
+    skip = fmt.get("skip_rows", 0)
+    if isinstance(skip, bool) or not isinstance(skip, int) or skip < 0:
+        raise RecordingError(f"{source}: format.skip_rows = {skip!r}: must be a whole number ≥ 0 (lines to skip)")
+    decimal = str(fmt.get("decimal", "."))
+    if decimal not in (".", ","):
+        raise RecordingError(f"{source}: format.decimal = {decimal!r}: must be \".\" or \",\"")
+    if decimal == "," and delim == ",":
+        raise RecordingError(f"{source}: format.decimal = \",\" needs another delimiter (e.g. delimiter = \";\")")
     if ("t" not in cols or units.get("time") == "samples") and sr is None:
         raise RecordingError(f"{source}: without a time column in seconds, format.sample_rate (Hz) is needed")
     for key, table in (("gyr", _GYR), ("acc", _ACC), ("time", {**_TIME, "samples": 1.0})):
         if key in units and units[key] not in table:
             raise RecordingError(f"{source}: units.{key} = {units[key]!r} is not one of {', '.join(table)}")
     if "mag" in units and units["mag"].lower() not in _MAG:
-        raise RecordingError(f"{source}: units.mag = {units['mag']!r} is not one of uT, gauss, nT, mT, T")
+        raise RecordingError(f"{source}: units.mag = {units['mag']!r} is not one of uT, gauss, nT, mT, T, "
+                             "au (direction only; alias direction)")
     if "temp" in units and units["temp"] not in ("C", "K"):
         raise RecordingError(f"{source}: units.temp = {units['temp']!r} is not one of C, K")
     return CsvFormat(
         name=str(fmt.get("name", Path(source).stem)),
         delimiter=delim,
-        skip_rows=int(fmt.get("skip_rows", 0)),
+        skip_rows=int(skip),
+        decimal=decimal,
         header=header,
         sample_rate=None if sr is None else float(sr),
         frame=str(fmt.get("frame", "enu")),
@@ -241,15 +267,140 @@ def _resolve(fmt: CsvFormat, header: list[str] | None, ncols: int, path: Path) -
         missing += [str(c) for c in cols if c not in header]
     if missing:
         found = ", ".join(header) if header is not None else f"{ncols} columns"
-        raise RecordingError(f"{path}: missing column(s) {', '.join(missing)} for {fmt.name} (found: {found})")
+        msg = f"{path}: missing column(s) {', '.join(missing)} for {fmt.name} (found: {found})"
+        raise RecordingError(msg, hint=suggest_mapping(header, fmt.delimiter, path) if header is not None else None)
     if "t" not in out and fmt.sample_rate is None:
         raise RecordingError(f"{path}: missing column t and no sample rate given")
     return out
 
 
-def _to_float(cells: np.ndarray, lines: np.ndarray, names: list[str], path: Path, bool_ok: bool = False) -> np.ndarray:
+_AXIS_RE = None
+
+
+def _axis_of(name: str) -> str | None:
+    """The axis letter (x, y, z) a column name carries as its own token: ``Gyroscope X (deg/s)``,
+    ``gyr_x``, ``AccY``, ``gz``; None if there is none or several."""
+    import re
+
+    global _AXIS_RE
+    if _AXIS_RE is None:
+        _AXIS_RE = re.compile(r"(?:^|[^a-z])([xyz])(?:$|[^a-z])|(?<=[a-z])([XYZ])(?:$|[^A-Za-z])|^[a-z]([xyz])$")
+    m = _AXIS_RE.search(name.lower()) or _AXIS_RE.search(name)
+    if m is None:
+        return None
+    return next(g for g in m.groups() if g).lower()
+
+
+_SENSOR_WORDS = {
+    "gyr": ("gyr", "gyro", "angular", "omega", "rot_rate", "rotation", "ang_vel", "angvel"),
+    "acc": ("acc", "accel", "linear"),
+    "mag": ("mag", "compass", "field"),
+}
+_SHORT = {"gyr": "g", "acc": "a", "mag": "m"}
+
+
+def _guess_columns(header: list[str]) -> dict[str, list[str]]:
+    """Field → the header's column names that look like it (by name), for :func:`suggest_mapping`."""
+    low = [h.lower() for h in header]
+    out: dict[str, list[str]] = {}
+    used: set[int] = set()
+    for fld, words in _SENSOR_WORDS.items():
+        cand = [i for i, h in enumerate(low) if any(w in h for w in words) and i not in used]
+        if len(cand) < 3:  # gx, gy, gz / ax … / mx …
+            cand = [i for i, h in enumerate(low) if h in tuple(_SHORT[fld] + a for a in "xyz") and i not in used]
+        by_axis = {}
+        for i in cand:
+            a = _axis_of(header[i])
+            if a is not None and a not in by_axis:
+                by_axis[a] = i
+        if len(by_axis) == 3:
+            out[fld] = [header[by_axis[a]] for a in "xyz"]
+            used.update(by_axis.values())
+    for i, h in enumerate(low):
+        if i not in used and (h in ("t", "time", "timestamp", "stamp", "sec", "seconds")
+                              or any(w in h for w in ("time", "stamp"))):
+            out["t"] = [header[i]]
+            break
+    return out
+
+
+def _guess_unit(names: list[str], fld: str) -> str | None:
+    text = " ".join(names).lower()
+    if fld == "gyr":
+        return "deg/s" if ("deg" in text or "dps" in text or "°" in text) else ("rad/s" if "rad" in text else None)
+    if fld == "acc":
+        if "m/s" in text or "ms2" in text or "ms^2" in text:
+            return "m/s2"
+        return "g" if ("(g)" in text or "_g" in text or "[g]" in text) else None
+    if fld == "mag":
+        for key, unit in (("gauss", "gauss"), ("(g)", "gauss"), ("nt", "nT"), ("ut", "uT"), ("µt", "uT"), ("mt", "mT")):
+            if key in text:
+                return unit
+        return None
+    if fld == "time":
+        for key, unit in (("(ms)", "ms"), ("_ms", "ms"), ("[ms]", "ms"), ("(us)", "us"), ("_us", "us"), ("(ns)", "ns"),
+                          ("_ns", "ns")):
+            if key in text:
+                return unit
+        return "s"
+    return None
+
+
+def suggest_mapping(header: list[str], delimiter: str = ",", path: str | Path = "data.csv") -> str:
+    """A ready-to-edit ``--format`` mapping TOML for a file with columns ``header``: fields
+    guessed by name (gyro, accelerometer, magnetometer, time), units from the names where
+    they say; with hints for the delimiter, decimal commas and files without a time column."""
+    other = next((d for d in (";", "\t", "|", " ") if len(header) == 1 and d in header[0]), None)
+    if other is not None:  # one column: the file is likely split by another delimiter
+        header = header[0].split() if other == " " else [c.strip() for c in header[0].split(other)]
+    guess = _guess_columns(header)
+    lines = ["# To read this layout, write a mapping file (e.g. mapping.toml; guesses below: check them) and pass "
+             f"--format mapping.toml:"]
+    fmt_lines = ["[format]"]
+    if other is not None:
+        label = "\\t" if other == "\t" else other
+        fmt_lines.append(f'delimiter = "{label}"   # the header is one column when split at "{delimiter}"')
+    else:
+        fmt_lines.append(f'delimiter = "{delimiter}"   # one character; "\\t" for tabs, " " for spaces')
+    fmt_lines.append('# decimal = ","        # for decimal commas (1,5); then the delimiter must be another, e.g. ";"')
+    if "t" not in guess:
+        fmt_lines.append("sample_rate = 100.0     # Hz: no time column found, so time = sample index / rate")
+    else:
+        fmt_lines.append("# sample_rate = 100.0   # Hz: for a file without a time column (then leave out t below)")
+    lines += fmt_lines
+    q = lambda v: '"' + v.replace('"', '\\"') + '"'  # noqa: E731
+    lines.append("[columns]")
+    for fld in ("t", "gyr", "acc", "mag"):
+        if fld in guess:
+            v = guess[fld]
+            lines.append(f"{fld} = {q(v[0]) if fld == 't' else '[' + ', '.join(q(c) for c in v) + ']'}")
+        elif fld in ("gyr", "acc"):
+            lines.append(f'{fld} = ["?", "?", "?"]   # not recognised by name: name the x, y, z columns')
+        elif fld == "mag":
+            lines.append('# mag = ["?", "?", "?"]   # optional')
+    lines.append("[units]")
+    if "t" in guess:
+        lines.append(f'time = "{_guess_unit(guess["t"], "time")}"   # s | ms | us | ns | samples')
+    for fld, choices in (("gyr", "rad/s | deg/s"), ("acc", "m/s2 | g"), ("mag", "uT | gauss | nT | mT | T | au")):
+        if fld == "mag" and "mag" not in guess:
+            continue
+        u = _guess_unit(guess.get(fld, []), fld)
+        lines.append(f'{fld} = "{u or choices.split(" | ")[0]}"   # {choices}' + ("" if u else " (not in the names: check)"))
+    return "\n".join(lines)
+
+
+def _to_float(cells: np.ndarray, lines: np.ndarray, names: list[str], path: Path, bool_ok: bool = False,
+              empty_ok: bool = True, decimal: str = ".") -> np.ndarray:
     c = np.char.strip(cells.astype(str))
-    c = np.where(c == "", "nan", c)
+    if decimal == ",":
+        c = np.char.replace(c, ",", ".")
+    empty = c == ""
+    if not empty_ok and empty.any():
+        i, j = (int(v[0]) for v in np.nonzero(empty))
+        more = int(empty.sum()) - 1
+        raise RecordingError(f"{path}: empty cell at row {i + 1} column {names[j]} (line {lines[i]})"
+                             + (f", and {more} more empty cell(s)" if more else ""))
+    c = np.where(empty, "nan", c)
     if bool_ok:
         low = np.char.lower(c)
         c = np.where(low == "true", "1", np.where(low == "false", "0", c))
@@ -265,7 +416,8 @@ def _to_float(cells: np.ndarray, lines: np.ndarray, names: list[str], path: Path
         raise
 
 
-def load_csv(path: str | Path, mapping: str | Path | CsvFormat | Mapping | None = None, *, validate: bool = True) -> Recording:
+def load_csv(path: str | Path, mapping: str | Path | CsvFormat | Mapping | None = None, *, validate: bool = True,
+             mag_units: str | None = None, repair_timestamps: bool = False) -> Recording:
     """Read a CSV recording in the default layout, or the layout of ``mapping``.
 
     ``mapping``: None (default layout), a path to a mapping TOML file, a
@@ -284,6 +436,10 @@ def load_csv(path: str | Path, mapping: str | Path | CsvFormat | Mapping | None 
         fmt = mapping_from_dict(mapping)
     else:
         fmt = read_mapping(mapping)
+    if mag_units is not None:  # the caller's word on the magnetometer's unit beats the layout's
+        if mag_units.lower() not in _MAG:
+            raise RecordingError(f"--mag-units {mag_units!r}: not one of uT, gauss, nT, mT, T, au (alias direction)")
+        fmt = dataclasses.replace(fmt, units={**fmt.units, "mag": mag_units})
 
     text = _read_text(path)
     lines: list[tuple[int, str]] = []
@@ -319,7 +475,8 @@ def load_csv(path: str | Path, mapping: str | Path | CsvFormat | Mapping | None 
     idx = _resolve(fmt, header, ncols, path)
     table = np.array(rows, dtype=str)
     names_of = {f: [header[i] if header is not None else f"#{i}" for i in ix] for f, ix in idx.items()}
-    vals = {f: _to_float(table[:, ix], line_no, names_of[f], path, bool_ok=(f == "eval_mask")) for f, ix in idx.items()}
+    vals = {f: _to_float(table[:, ix], line_no, names_of[f], path, bool_ok=(f == "eval_mask"),
+                         empty_ok=f in ("quat", "eval_mask"), decimal=fmt.decimal) for f, ix in idx.items()}
 
     u = fmt.units
     n = table.shape[0]
@@ -331,7 +488,11 @@ def load_csv(path: str | Path, mapping: str | Path | CsvFormat | Mapping | None 
         t = np.arange(n, dtype=np.float64) / fmt.sample_rate
     gyr = vals["gyr"] * _GYR[u["gyr"]]
     acc = vals["acc"] * _ACC[u["acc"]]
-    mag = vals["mag"] * _MAG[u["mag"].lower()] if "mag" in vals else None
+    mag = None
+    if "mag" in vals:
+        from acs_jax.io.validate import mag_to_ut
+
+        mag = mag_to_ut(vals["mag"], u["mag"])
     temp = None
     if "temp" in vals:
         temp = vals["temp"][:, 0] - (273.15 if u.get("temp") == "K" else 0.0)
@@ -348,7 +509,8 @@ def load_csv(path: str | Path, mapping: str | Path | CsvFormat | Mapping | None 
     if validate:
         cols = {"t": names_of.get("t", ["t"]), **{f: names_of[f] for f in ("gyr", "acc", "mag", "temp") if f in names_of}}
         declared = {"gyr": u["gyr"], "acc": u["acc"], "mag": u["mag"]}
-        _validate(rec, declared, columns=cols, rows=line_no, row_label="line")
+        rec = _validate(rec, declared, columns=cols, rows=line_no, row_label="line",
+                        repair_timestamps=repair_timestamps)
     return rec
 
 

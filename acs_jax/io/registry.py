@@ -99,42 +99,60 @@ def resolve_format(path: str | Path, format: str | None = None) -> str:
 
 
 def load_recording(path: str | Path, format: str | None = None, *, imu_topic: str | None = None,
-                   mag_topic: str | None = None, validate: bool = True) -> Recording:
+                   mag_topic: str | None = None, validate: bool = True, mag_units: str | None = None,
+                   repair_timestamps: bool = False) -> Recording:
     """Load any supported recording as a :class:`Recording` (SI units), validated.
 
     ``format``: see the module docstring (None: by suffix / CSV header). ``imu_topic``,
     ``mag_topic``: MCAP topics (None: the loader picks the only/first suitable one).
+    ``mag_units``: the magnetometer's unit in the file, overriding the layout's (CSV); for
+    other formats (stored in µT by definition) only ``au``/``direction`` (direction-only
+    data, rescaled to a nominal norm, :func:`acs_jax.io.validate.mag_to_ut`) or ``uT``.
+    ``repair_timestamps``: drop samples whose time stamp repeats the previous one (a note
+    goes to ``extras["warnings"]``) instead of refusing the file.
     """
     from acs_jax.io.csv import load_csv
+    from acs_jax.io.validate import mag_to_ut, mag_unit
     from acs_jax.io.validate import validate as _validate
 
     path = Path(path)
     kind = resolve_format(path, format)
+    if path.is_dir():
+        raise RecordingError(f"{path}: is a directory, expected a recording file")
     if path.exists() and path.is_file() and path.stat().st_size == 0:
         raise RecordingError(f"{path}: empty file")
+    csv_kw = {"validate": validate, "mag_units": mag_units, "repair_timestamps": repair_timestamps}
+    if kind == "csv":
+        return load_csv(path, None, **csv_kw)
+    elif kind == "csv-auto":
+        return load_csv(path, _auto_csv(path), **csv_kw)
+    elif kind.startswith("preset:"):
+        return load_csv(path, preset_paths()[kind[7:]], **csv_kw)
+    elif kind.startswith("mapping:"):
+        return load_csv(path, kind[8:], **csv_kw)
+    mu = None if mag_units is None else mag_unit(mag_units)
+    if mu not in (None, "uT", "au"):
+        raise RecordingError(f"{path}: --mag-units {mag_units} applies to CSV input only; {kind} stores µT "
+                             "(au/direction for direction-only data is accepted)")
     if kind == "broad":
         from acs_jax.io.broad import load_broad
 
-        return load_broad(path, validate=validate)
+        rec = load_broad(path, validate=False)
     elif kind == "npz":
         from acs_jax.io.npz import load_npz
 
-        return load_npz(path, validate=validate)
+        rec = load_npz(path, validate=False)
     elif kind == "mcap":
         if not path.exists():
             raise RecordingError(f"{path}: no such file")
         rec = mcap_module(path).load_mcap(path, imu_topic=imu_topic, mag_topic=mag_topic)
-    elif kind == "csv":
-        return load_csv(path, None, validate=validate)
-    elif kind == "csv-auto":
-        return load_csv(path, _auto_csv(path), validate=validate)
-    elif kind.startswith("preset:"):
-        return load_csv(path, preset_paths()[kind[7:]], validate=validate)
-    elif kind.startswith("mapping:"):
-        return load_csv(path, kind[8:], validate=validate)
     else:  # pragma: no cover - resolve_format returns only the kinds above
         raise RecordingError(f"{path}: unsupported format {kind}")
-    return _validate(rec) if validate else rec
+    if mu == "au" and rec.mag is not None:
+        rec = rec.replace(mag=mag_to_ut(rec.mag, "au"))
+    if not validate:
+        return rec
+    return _validate(rec, {"mag": mu} if mu else None, repair_timestamps=repair_timestamps)
 
 
 def save_recording(rec: Recording, path: str | Path) -> None:

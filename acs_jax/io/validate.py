@@ -45,7 +45,8 @@ import numpy as np
 
 from acs_jax.recording import Recording, RecordingError
 
-__all__ = ["validate", "gyro_scale_fit", "DEG_PER_RAD", "SI_UNITS"]
+__all__ = ["validate", "gyro_scale_fit", "DEG_PER_RAD", "SI_UNITS", "drop_duplicate_timestamps", "mag_to_ut",
+           "mag_unit", "add_warning", "clean_reference", "MAG_NOMINAL_UT"]
 
 DEG_PER_RAD = 57.29577951308232
 SI_UNITS = {"gyr": "rad/s", "acc": "m/s2", "mag": "uT", "time": "s"}
@@ -83,6 +84,50 @@ def _check_finite(rec, where, columns, rows, label):
             raise RecordingError(f"{where}: {kind} in column {_col_name(field, k, columns)} at {_rows_text(idx, rows, label)}")
 
 
+def drop_duplicate_timestamps(rec: Recording) -> tuple[Recording, int]:
+    """``rec`` without the samples whose time stamp equals the previous one (the first of each
+    run of equal stamps is kept), and how many were dropped. Stamps that go backwards are left
+    for :func:`validate` to report."""
+    t = np.asarray(rec.t, dtype=np.float64)
+    dup = np.concatenate([[False], np.diff(t) == 0])
+    k = int(dup.sum())
+    if not k:
+        return rec, 0
+    keep = np.flatnonzero(~dup)
+    def cut(a):
+        return None if a is None else np.asarray(a)[keep]
+    out = rec.replace(t=t[keep], gyr=rec.gyr[keep], acc=rec.acc[keep], mag=cut(rec.mag), temp=cut(rec.temp),
+                      quat_ref=cut(rec.quat_ref), eval_mask=cut(rec.eval_mask), extras=dict(rec.extras))
+    if "rows" in rec.extras:
+        out.extras["rows"] = np.asarray(rec.extras["rows"])[keep]
+    return out, k
+
+
+QUAT_NORM_TOL = 0.1  # |‖q‖ − 1| above this: not a reference orientation (zeros, garbage, a scaled vector)
+
+
+def clean_reference(rec: Recording, tol: float = QUAT_NORM_TOL) -> tuple[Recording, int]:
+    """``rec`` with reference rows that are not unit quaternions (``|‖q‖ − 1| > tol``: all-zero
+    rows, placeholders) set to NaN, i.e. missing, as the metric treats them; and how many there
+    were. Non-finite rows are already missing and are not counted."""
+    if rec.quat_ref is None:
+        return rec, 0
+    q = np.asarray(rec.quat_ref, np.float64)
+    nrm = np.linalg.norm(q, axis=1)
+    bad = np.isfinite(nrm) & (np.abs(nrm - 1.0) > tol)
+    k = int(bad.sum())
+    if not k:
+        return rec, 0
+    q = q.copy()
+    q[bad] = np.nan
+    return rec.replace(quat_ref=q), k
+
+
+def add_warning(rec: Recording, msg: str) -> None:
+    """Append ``msg`` to ``rec.extras["warnings"]`` (the command line prints these)."""
+    rec.extras.setdefault("warnings", []).append(msg)
+
+
 def _check_time(rec, where, columns, rows, label):
     d = np.diff(np.asarray(rec.t, dtype=np.float64))
     dup = np.flatnonzero(d == 0) + 1
@@ -91,7 +136,8 @@ def _check_time(rec, where, columns, rows, label):
     if back.size:
         raise RecordingError(f"{where}: timestamps ({tname}) go backwards at {_rows_text(back, rows, label)}")
     if dup.size:
-        raise RecordingError(f"{where}: duplicate timestamps ({tname}) at {_rows_text(dup, rows, label)}")
+        raise RecordingError(f"{where}: duplicate timestamps ({tname}) at {_rows_text(dup, rows, label)} "
+                             "(--repair-timestamps drops the repeated samples)")
 
 
 def _check_acc(rec, where, declared):
@@ -156,9 +202,12 @@ def _check_gyr(rec, where, declared):
         raise RecordingError(f"{where}: gyro looks like deg/s although {declared} was declared "
                              f"(99th percentile of |gyr| is {p99:.3g} rad/s, beyond any MEMS gyro's range)")
     s, r2, motion = gyro_scale_fit(rec.t, rec.gyr, rec.acc)
-    if not np.isfinite(s) or r2 < 0.3 or motion < 2e-3:
+    if not np.isfinite(s) or r2 < 0.1 or motion < 2e-3:
         return  # not enough rotation to tell (e.g. a still recording)
-    boundary = np.sqrt(DEG_PER_RAD)
+    # a good fit decides at the geometric midpoint; a weak one (0.1 ≤ R² < 0.3: translation,
+    # vibration) only when the scale is far from 1 (consistent units give 0.7-1.3 on BROAD, and
+    # −2 at worst on its fast-translation trials)
+    boundary = np.sqrt(DEG_PER_RAD) if r2 >= 0.3 else 20.0
     if abs(s) < 1.0 / boundary and declared != "deg/s":
         raise RecordingError(f"{where}: gyro looks like deg/s although {declared} was declared "
                              f"(the accelerometer turns {1 / abs(s):.3g}× slower than the gyro says; 57.3 = deg/s)")
@@ -167,14 +216,55 @@ def _check_gyr(rec, where, declared):
                              f"(the accelerometer turns {abs(s):.3g}× faster than the gyro says; 57.3 = rad/s)")
 
 
+MAG_NOMINAL_UT = 50.0  # norm given to direction-only (arbitrary-unit) magnetometer data
+_MAG_FACTOR = {"uT": 1.0, "gauss": 100.0, "mT": 1e3, "T": 1e6, "nT": 1e-3}  # to µT
+_MAG_ALIAS = {"ut": "uT", "µt": "uT", "gauss": "gauss", "g": "gauss", "nt": "nT", "mt": "mT", "t": "T",
+              "au": "au", "direction": "au"}
+
+
+def mag_unit(name: str) -> str:
+    """Canonical magnetometer unit: uT, gauss, nT, mT, T or au (``direction`` is au)."""
+    u = _MAG_ALIAS.get(str(name).lower()) if str(name) not in ("T", "mT") else str(name)
+    if u is None:
+        raise RecordingError(f"magnetometer unit {name!r} is not one of uT, gauss, nT, mT, T, au (alias direction)")
+    return u
+
+
+def mag_to_ut(mag, unit: str) -> np.ndarray:
+    """Magnetometer numbers in ``unit`` → µT. ``au`` (direction only, arbitrary units): scaled
+    so that the median norm is :data:`MAG_NOMINAL_UT` (the filter uses the field's direction and
+    its norm relative to a reference learnt from the data, so only the scale's constancy matters)."""
+    mag = np.asarray(mag, np.float64)
+    u = mag_unit(unit)
+    if u != "au":
+        return mag * _MAG_FACTOR[u]
+    nrm = np.linalg.norm(mag, axis=1)
+    nrm = nrm[np.isfinite(nrm)]
+    med = float(np.median(nrm)) if nrm.size else 0.0
+    return mag * (MAG_NOMINAL_UT / med) if med > 0 else mag
+
+
 def _check_mag(rec, where, declared):
-    med = float(np.median(np.linalg.norm(rec.mag, axis=1)))
-    if med < 1.0:
-        raise RecordingError(f"{where}: magnetometer looks like gauss although {declared} was declared "
-                             f"(median norm {med:.3g} µT; the Earth's field is 25-65 µT)")
-    if med > 5000.0:
-        raise RecordingError(f"{where}: magnetometer looks like nT although {declared} was declared "
-                             f"(median norm {med:.3g} µT; the Earth's field is 25-65 µT)")
+    nrm = np.linalg.norm(rec.mag, axis=1)
+    med = float(np.median(nrm))
+    if not np.any(nrm > 0):
+        raise RecordingError(f"{where}: the magnetometer reads zero in every sample (no magnetometer fitted?); "
+                             "pass --no-mag to run 6-axis")
+    u = mag_unit(declared)
+    if u == "au" or 5.0 <= med <= 5000.0:
+        return
+    raw = med / _MAG_FACTOR[u]  # the file's own numbers
+    hints = []
+    for cand in ("T", "mT", "gauss", "uT", "nT"):
+        if cand != u and 15.0 <= raw * _MAG_FACTOR[cand] <= 150.0:
+            hints.append(f"looks like {'tesla' if cand == 'T' else cand} although {declared} was declared")
+            break
+    if 0.7 <= raw <= 1.4:
+        hints.append("or normalised (direction-only) data: --mag-units au")
+    what = " ".join(hints) if hints else f"is far from the Earth's field although {declared} was declared"
+    raise RecordingError(f"{where}: magnetometer {what} (median norm {med:.3g} µT after conversion; the Earth's field is "
+                         "25-65 µT; set the unit with --mag-units or units.mag, au for direction-only data, "
+                         "or --no-mag to ignore it)")
 
 
 def validate(
@@ -186,8 +276,11 @@ def validate(
     rows: np.ndarray | None = None,
     row_label: str = "sample",
     check_units: bool = True,
+    repair_timestamps: bool = False,
 ) -> Recording:
-    """Raise :class:`RecordingError` if ``rec`` is unusable; return it unchanged otherwise.
+    """Raise :class:`RecordingError` if ``rec`` is unusable; return it (unchanged, unless
+    ``repair_timestamps`` dropped samples with a repeated time stamp: then the repaired copy,
+    with a note in ``extras["warnings"]``).
 
     ``declared_units``: the units the source claimed before conversion to SI, keys ``gyr``
     (``rad/s``/``deg/s``), ``acc`` (``m/s2``/``g``), ``mag`` (``uT``/``gauss``/``nT``/``T``);
@@ -204,6 +297,13 @@ def validate(
     if rec.n < 2:
         raise RecordingError(f"{where}: only one sample; a recording needs at least two")
     _check_finite(rec, where, columns, rows, row_label)
+    if repair_timestamps:
+        rec2, k = drop_duplicate_timestamps(rec)
+        if k:
+            if rows is not None:
+                rows = np.asarray(rows)[np.concatenate([[True], np.diff(np.asarray(rec.t, np.float64)) != 0])]
+            rec = rec2
+            add_warning(rec, f"{where}: dropped {k} sample(s) with a duplicate time stamp (--repair-timestamps)")
     _check_time(rec, where, columns, rows, row_label)
     if check_units:
         _check_acc(rec, where, units["acc"])
