@@ -6,13 +6,15 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from acs_jax.filter import FilterParams, align_rpy, coarse_alignment, run, run_batch, run_chunked, stack_inputs, to_inputs
+from acs_jax.filter import FilterConfig, FilterParams, align_rpy, coarse_alignment, run, run_batch, stack_inputs, to_inputs
 from acs_jax.metrics import error_angles
 from acs_jax.rotation import quat_from_rpy
 
 from synth import B_ENU, G, constant_rate, static_pose
 
 P = FilterParams.default()
+CFG = FilterConfig()  # correct_every 12, 9-axis, float32
+CFG6 = FilterConfig(use_mag=False)
 
 
 def max_err_deg(q, q_ref, start=0):
@@ -26,27 +28,27 @@ def max_err_deg(q, q_ref, start=0):
 @pytest.mark.parametrize("rpy_deg", [(0, 0, 0), (30, -20, 50), (-60, 45, -120), (170, 10, 90)])
 def test_static_tilt_is_exact(rpy_deg):
     rec = static_pose(np.deg2rad(rpy_deg), seconds=3.0)
-    q = run(P, to_inputs(rec)).q
+    q = run(P, CFG, to_inputs(rec)).q
     assert max_err_deg(q, rec.quat_ref) < 0.01
 
 
 @pytest.mark.parametrize("omega", [(0.0, 0.0, 1.0), (0.5, -0.3, 0.2), (2.0, 0.0, 0.0)])
 def test_constant_rate_rotation_follows_analytic_attitude(omega):
     rec = constant_rate(omega, seconds=15.0, fs=200.0, rpy0=(0.1, -0.2, 0.3))
-    q = run(P, to_inputs(rec)).q
+    q = run(P, CFG, to_inputs(rec)).q
     assert max_err_deg(q, rec.quat_ref) < 0.05
 
 
 def test_constant_rate_with_jittered_timestamps():
     rec = constant_rate((0.3, 0.4, -0.5), seconds=10.0, fs=100.0, jitter=0.5)
     assert np.ptp(np.diff(rec.t)) > 0.004
-    q = run(P, to_inputs(rec)).q
+    q = run(P, CFG, to_inputs(rec)).q
     assert max_err_deg(q, rec.quat_ref) < 0.05
 
 
 def test_six_axis_mode_integrates_heading():
     rec = constant_rate((0.0, 0.0, 0.7), seconds=10.0, fs=100.0, rpy0=(0.0, 0.0, 0.0))
-    q = run(P, to_inputs(rec.without_mag()), use_mag=False).q
+    q = run(P, CFG6, to_inputs(rec.without_mag())).q
     assert max_err_deg(q, rec.quat_ref) < 0.05
 
 
@@ -55,7 +57,7 @@ def test_float64_on_request():
     jax.config.update("jax_enable_x64", True)
     try:
         p64 = FilterParams.default(jnp.float64)
-        q = run(p64, to_inputs(rec, dtype=jnp.float64)).q
+        q = run(p64, CFG.replace(dtype="float64"), to_inputs(rec, dtype=jnp.float64)).q
         assert q.dtype == jnp.float64
         assert max_err_deg(q, rec.quat_ref) < 0.01
     finally:
@@ -83,7 +85,7 @@ def test_noisy_static_converges_and_learns_bias():
     rec = rec.replace(gyr=rec.gyr + bias + 0.002 * rng.normal(size=rec.gyr.shape),
                       acc=rec.acc + 0.02 * rng.normal(size=rec.acc.shape),
                       mag=rec.mag + 0.3 * rng.normal(size=rec.mag.shape))
-    out = run(P, to_inputs(rec))
+    out = run(P, CFG, to_inputs(rec))
     # a 1.4 °/s bias: the rest detector learns it within seconds; the attitude error then decays
     np.testing.assert_allclose(np.asarray(out.bias[-1]), bias, atol=1.5e-3)
     late = max_err_deg(out.q, rec.quat_ref, start=2500)
@@ -100,10 +102,10 @@ def test_external_acceleration_raises_R():
     rec = rec.replace(acc=acc)
     p_strong = P.replace(acc_gate_gain=1000.0, acc_gate_threshold=0.3, acc_gate_sharpness=30.0, acc_lp_earth_hz=5.0, acc_noise=0.005)
     p_off = P.replace(acc_gate_gain=1e-6, acc_lp_earth_hz=5.0, acc_noise=0.005)
-    out_on = run(p_strong, to_inputs(rec), use_mag=False)
-    out_off = run(p_off, to_inputs(rec), use_mag=False)
+    out_on = run(p_strong, CFG6, to_inputs(rec))
+    out_off = run(p_off, CFG6, to_inputs(rec))
     # the gate is the last correction's, of the interval mean: it sees the whole push within two intervals
-    seen = (rec.t > 5 + 2 * P.values()["correct_every"] / 100.0) & (rec.t < 7)  # the interval straddling the onset sees part of it
+    seen = (rec.t > 5 + 2 * CFG.correct_every / 100.0) & (rec.t < 7)  # the interval straddling the onset sees part of it
     assert float(np.min(np.asarray(out_on.acc_gate)[seen])) > 0.9
     assert float(np.max(np.asarray(out_on.acc_gate)[rec.t < 4.5])) < 0.1
     e_on = max_err_deg(out_on.q, rec.quat_ref)
@@ -117,9 +119,9 @@ def test_magnetic_disturbance_is_rejected():
     dist = (rec.t > 8) & (rec.t < 14)
     mag[dist] += np.array([25.0, 0.0, 10.0])  # a nearby magnet: norm and dip change
     rec = rec.replace(mag=mag)
-    out_on = run(P, to_inputs(rec))
-    out_off = run(P.replace(mag_gate_gain=1e-6), to_inputs(rec))
-    seen = (rec.t > 8 + P.values()["correct_every"] / 100.0) & (rec.t < 14)  # within one correction interval
+    out_on = run(P, CFG, to_inputs(rec))
+    out_off = run(P.replace(mag_gate_gain=1e-6), CFG, to_inputs(rec))
+    seen = (rec.t > 8 + CFG.correct_every / 100.0) & (rec.t < 14)  # within one correction interval
     assert float(np.min(np.asarray(out_on.mag_gate)[seen])) > 0.9
     assert max_err_deg(out_on.q, rec.quat_ref) < 0.5 * max_err_deg(out_off.q, rec.quat_ref)
 
@@ -127,16 +129,16 @@ def test_magnetic_disturbance_is_rejected():
 def test_batch_with_padding_equals_single_runs():
     recs = [constant_rate((0.1, 0.2, 0.3), seconds=4.0), constant_rate((0.0, -0.4, 0.1), seconds=6.0, seed=2),
             static_pose((0.2, 0.1, -1.0), seconds=3.0)]
-    batch = run_batch(P, stack_inputs(recs))
+    batch = run_batch(P, CFG, stack_inputs(recs))
     for k, r in enumerate(recs):
-        single = np.asarray(run(P, to_inputs(r)).q)
+        single = np.asarray(run(P, CFG, to_inputs(r)).q)
         np.testing.assert_allclose(np.asarray(batch.q[k, : r.n]), single, atol=2e-6)
 
 
 def test_chunked_equals_unchunked():
     rec = constant_rate((0.3, -0.1, 0.2), seconds=10.0, fs=100.0)
-    full = np.asarray(run(P, to_inputs(rec)).q)
-    np.testing.assert_allclose(run_chunked(P, to_inputs(rec), chunk=256), full, atol=1e-6)
+    full = np.asarray(run(P, CFG, to_inputs(rec)).q)  # one chunk (8192 > 1000 samples)
+    np.testing.assert_allclose(np.asarray(run(P, CFG, to_inputs(rec), chunk=256).q), full, atol=1e-6)
 
 
 def test_outputs_unit_quaternions_and_jit_vmap_over_params():
@@ -145,6 +147,6 @@ def test_outputs_unit_quaternions_and_jit_vmap_over_params():
     ps = jax.tree.map(lambda a: jnp.stack([a, a + 0.1]), P)
     from acs_jax.filter import scan_filter
 
-    q = jax.jit(jax.vmap(lambda p: scan_filter(p, x)[1].q))(ps)
+    q = jax.jit(jax.vmap(lambda p: scan_filter(p, CFG, x)[1].q))(ps)
     n = np.linalg.norm(np.asarray(q), axis=-1)
     np.testing.assert_allclose(n, 1.0, atol=1e-5)
