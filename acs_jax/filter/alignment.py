@@ -1,4 +1,4 @@
-"""Coarse alignment (ACS_SPEC §4): roll/pitch from gravity, yaw from the magnetometer.
+"""Coarse alignment (docs/PAPER.md §4): roll/pitch from gravity, yaw from the magnetometer.
 
 With the body→ENU rotation ``R = Rz(ψ) Ry(θ) Rx(φ)`` and an accelerometer that reads
 ``f = Rᵀ (0, 0, g)`` at rest (specific force, +g *up*)::

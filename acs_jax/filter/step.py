@@ -1,6 +1,6 @@
 """One filter step: ``step(params, config, state, sample) -> (state, out)``, composed of named parts.
 
-One step, in the paper's order (ACS_SPEC §2, §4, §5)::
+One step, in the paper's order (docs/PAPER.md §2, §4, §5)::
 
     low-pass  →  temperature + calibration correction  →  coarse alignment (start-up)
               →  gyro propagation  →  roll/pitch Kalman update (accelerometer)

@@ -1,7 +1,7 @@
 """Which parameters are fitted: a free subset of :class:`FilterParams` (and of the calibration).
 
 Gradient descent moves the *raw* (unconstrained) scalars of the free fields only
-(``FilterParams.raw[name]``: log for positive fields, logit for bounded ones), so every
+(the ``Param.raw`` of each field: log for positive fields, logit for bounded ones), so every
 step stays in the valid set. Fixed fields keep their values. Calibration parameters
 (:class:`acs_jax.calibration.model.Calibration` leaves such as ``gyr_b``, ``acc_M``) can be
 freed jointly; they are real-valued and moved as they are.
@@ -33,14 +33,13 @@ class FreeSet:
     calib: tuple[str, ...] = ()
 
     def __post_init__(self):
+        if "correct_every" in self.filter:
+            raise ValueError("correct_every: a structural setting ([config]), not fitted by gradient descent "
+                             "(compare values with `acs-jax sweep` instead)")
         known = set(FilterParams.names())
         bad = [n for n in self.filter if n not in known]
         if bad:
             raise ValueError(f"unknown filter parameter(s) {', '.join(bad)}; known: {', '.join(FilterParams.names())}")
-        counts = [n for n in self.filter if FilterParams.spec(n).kind == "count"]
-        if counts:
-            raise ValueError(f"{', '.join(counts)}: a whole-number setting, not fitted by gradient descent "
-                             "(compare values with `acs-jax sweep` instead)")
         badc = [n for n in self.calib if n not in CALIB_FIELDS]
         if badc:
             raise ValueError(f"unknown calibration field(s) {', '.join(badc)}; known: {', '.join(CALIB_FIELDS)}")
@@ -59,7 +58,7 @@ class FreeSet:
         """``(FilterParams, Calibration | None)`` with the free entries replaced by ``theta``."""
         raw = dict(params.raw)
         raw.update(theta["filter"])
-        p = FilterParams(raw=raw)
+        p = FilterParams.from_raw(raw)
         if not self.calib:
             return p, calib
         c = Calibration.identity(params.dtype) if calib is None else calib

@@ -1,8 +1,9 @@
 """The tuning objective: the filter scanned over whole recordings, with bounded memory.
 
-**Chunked, checkpointed scan.** A recording of ``T`` samples is padded (invalid samples)
+**Chunked, checkpointed scan** (the one driver, :func:`acs_jax.filter.scan.scan` with
+``checkpoint=C`` and the :class:`LossSums` reducer). A recording of ``T`` samples is padded (invalid samples)
 to ``n_c · C`` and reshaped to ``(n_c, C)``. An outer ``lax.scan`` runs over the ``n_c``
-chunks; its body — an inner ``lax.scan`` of :func:`acs_jax.filter.core.step` over ``C``
+chunks; its body — an inner ``lax.scan`` of :func:`acs_jax.filter.step.step` over ``C``
 samples that accumulates the masked loss sum — is wrapped in ``jax.checkpoint``. Reverse
 mode then stores only the filter state at each chunk boundary (``n_c`` states) and, while
 back-propagating through one chunk, that chunk's per-step residuals (``C`` steps)::
@@ -27,14 +28,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from acs_jax.calibration.model import Calibration, prepare
-from acs_jax.filter.core import init, step
+from acs_jax.calibration.model import Calibration
+from acs_jax.filter.config import FilterConfig
 from acs_jax.filter.inputs import Inputs, to_inputs
 from acs_jax.filter.params import FilterParams
+from acs_jax.filter.scan import scan
 from acs_jax.recording import Recording
 from acs_jax.tune.losses import LossSpec, gravity_loss, reduce_losses, sample_loss
 
-__all__ = ["TuneData", "make_data", "recording_sums", "dataset_loss"]
+__all__ = ["TuneData", "make_data", "LossSums", "recording_sums", "dataset_loss"]
 
 
 class TuneData(eqx.Module):
@@ -89,47 +91,48 @@ def make_data(recs: Sequence[Recording], chunk: int, dtype=jnp.float32, length: 
                     names=tuple(r.name for r in recs))
 
 
-def recording_sums(params: FilterParams, calib: Calibration | None, inputs: Inputs, q_ref, mask, has_ref,
-                   spec: LossSpec, use_mag: bool, chunk: int, state=None, checkpoint: bool = True,
-                   step_fn=step, init_fn=init):
+class LossSums(eqx.Module):
+    """Reducer of the one scan driver (:func:`acs_jax.filter.scan.scan`) for tuning: per
+    recording ``Σ m ℓ``, ``Σ m`` (``aux = (q_ref, mask)``) and, when the loss has a gravity term,
+    ``Σ w g`` and ``Σ w`` over rest samples (:func:`~acs_jax.tune.losses.sample_loss`,
+    :func:`~acs_jax.tune.losses.gravity_loss`). No per-sample output leaves the loop."""
+
+    spec: LossSpec = eqx.field(static=True)
+
+    def init(self, dtype):
+        z = jnp.zeros((), dtype)
+        return (z, z, z, z)
+
+    def update(self, p, carry, out, sample, aux):
+        s, n, g, gn = carry
+        q_ref, m = aux
+        s = s + jnp.where(m, sample_loss(self.spec, out.q, q_ref), 0.0)
+        n = n + m.astype(n.dtype)
+        if self.spec.w_gravity > 0:
+            gv, rest = gravity_loss(self.spec, out.q, sample.gyr, sample.acc, p.gravity)
+            w = (rest & sample.valid).astype(s.dtype)
+            g, gn = g + w * gv, gn + w
+        return (s, n, g, gn), None
+
+    def finish(self, carry, ys):
+        return carry
+
+    @staticmethod
+    def combine(a, b):
+        return tuple(x + y for x, y in zip(a, b))
+
+
+def recording_sums(params: FilterParams, config: FilterConfig, calib: Calibration | None, inputs: Inputs, q_ref, mask,
+                   has_ref, spec: LossSpec, chunk: int, state=None, checkpoint: bool = True):
     """``(Σ M ℓ, Σ M, final state)`` of one recording (time axis a multiple of ``chunk``).
 
     ``state`` (optional) is the filter state at the first sample (a warm start for a time
-    window); otherwise the filter starts from ``init_fn(params)``. ``step_fn`` / ``init_fn``
-    default to our filter (:mod:`acs_jax.filter.core`); any filter with the same signatures
-    (e.g. :mod:`acs_jax.tune.madgwick`) can be tuned the same way.
+    window); otherwise the filter starts from :func:`acs_jax.filter.state.init`. One call of
+    the scan driver with the :class:`LossSums` reducer, checkpointed every ``chunk`` samples.
     """
-    T = inputs.dt.shape[0]
-    n_c = T // chunk
-    corr = None if calib is None else prepare(calib)
-    s0 = init_fn(params) if state is None else state
-    xs = jax.tree.map(lambda a: a.reshape((n_c, chunk) + a.shape[1:]), (inputs, q_ref, mask))
-    use_grav = spec.w_gravity > 0
-
-    def one(carry, x):
-        s, acc_s, acc_n, acc_g, acc_gn = carry
-        sample, qr, m = x
-        s, out = step_fn(params, s, sample, corr, use_mag)
-        mf = m.astype(acc_s.dtype)
-        ell = sample_loss(spec, out.q, qr)
-        acc_s = acc_s + jnp.where(m, ell, 0.0)
-        acc_n = acc_n + mf
-        if use_grav:
-            g, rest = gravity_loss(spec, out.q, sample.gyr, sample.acc, params.gravity)
-            w = (rest & sample.valid).astype(acc_s.dtype)
-            acc_g = acc_g + w * g
-            acc_gn = acc_gn + w
-        return (s, acc_s, acc_n, acc_g, acc_gn), None
-
-    def chunk_body(carry, xc):
-        carry, _ = jax.lax.scan(one, carry, xc)
-        return carry, None
-
-    if checkpoint:
-        chunk_body = jax.checkpoint(chunk_body)
-    z = jnp.zeros((), q_ref.dtype)
-    (s, tot, cnt, g, gn), _ = jax.lax.scan(chunk_body, (s0, z, z, z, z), xs)
-    if use_grav:
+    s, (tot, cnt, g, gn) = scan(params, config, inputs, LossSums(spec), (q_ref, mask), calib=calib, state=state,
+                                checkpoint=chunk if checkpoint else None)
+    if spec.w_gravity > 0:
         # recordings with reference: gravity term added with its weight; without: alone
         g_mean = g / jnp.maximum(gn, 1.0)
         sup = jnp.where(has_ref, tot / jnp.maximum(cnt, 1.0), 0.0)
@@ -139,10 +142,9 @@ def recording_sums(params: FilterParams, calib: Calibration | None, inputs: Inpu
     return tot, cnt, s
 
 
-def dataset_loss(params: FilterParams, calib: Calibration | None, data: TuneData, spec: LossSpec,
-                 use_mag: bool, chunk: int, weights=None, checkpoint: bool = True, step_fn=step, init_fn=init):
+def dataset_loss(params: FilterParams, config: FilterConfig, calib: Calibration | None, data: TuneData, spec: LossSpec,
+                 chunk: int, weights=None, checkpoint: bool = True):
     """Scalar loss over a batch and the per-recording losses (see :mod:`acs_jax.tune.losses`)."""
-    f = lambda i, q, m, h: recording_sums(params, calib, i, q, m, h, spec, use_mag, chunk, checkpoint=checkpoint,
-                                          step_fn=step_fn, init_fn=init_fn)[:2]
+    f = lambda i, q, m, h: recording_sums(params, config, calib, i, q, m, h, spec, chunk, checkpoint=checkpoint)[:2]
     sums, counts = jax.vmap(f)(data.inputs, data.q_ref, data.mask, data.has_ref)
     return reduce_losses(spec, sums, counts, weights)

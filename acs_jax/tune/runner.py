@@ -9,7 +9,8 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-from acs_jax.config import load_filter_params, save_filter_params
+from acs_jax.config import load_filter, save_filter_params
+from acs_jax.filter.config import FilterConfig
 from acs_jax.filter.params import FilterParams
 from acs_jax.recording import Recording, RecordingError
 from acs_jax.tune.config import TuneConfig, resolve_recordings
@@ -52,8 +53,14 @@ def split(n: int, val_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarra
 
 
 def initial_params(cfg: TuneConfig) -> FilterParams:
-    p = load_filter_params(cfg.init_file) if cfg.init_file is not None else FilterParams.default()
+    p = load_filter(cfg.init_file)[0] if cfg.init_file is not None else FilterParams.default()
     return p.replace(**cfg.init_values) if cfg.init_values else p
+
+
+def filter_config(cfg: TuneConfig) -> FilterConfig:
+    """The structure tuned for: the start file's ``[config]`` (default if none), 9D/6D from ``[tune] use_mag``."""
+    c = load_filter(cfg.init_file)[1] if cfg.init_file is not None else FilterConfig()
+    return c.replace(use_mag=bool(cfg.settings.use_mag))
 
 
 def build_trainer(cfg: TuneConfig, recs: list[Recording], train_idx, val_idx, settings=None) -> Trainer:
@@ -61,7 +68,7 @@ def build_trainer(cfg: TuneConfig, recs: list[Recording], train_idx, val_idx, se
     length = max(r.n for r in recs)
     tr = make_data([recs[i] for i in train_idx], s.seg_len, length=length)
     va = make_data([recs[i] for i in val_idx], s.seg_len, length=length) if len(val_idx) else None
-    return Trainer(initial_params(cfg), None, cfg.free, tr, va, cfg.loss, s)
+    return Trainer(initial_params(cfg), None, cfg.free, tr, va, cfg.loss, s, config=filter_config(cfg))
 
 
 def tune(cfg: TuneConfig, recs=None, checkpoint=None, resume=None, progress=None, stop_at=None):
@@ -129,6 +136,6 @@ def save_result(path, cfg: TuneConfig, trainer: Trainer, res: TrainResult, extra
     if extra:
         meta.update(extra)
     header = (f"acs_jax filter parameters tuned by `acs-jax tune --config {cfg.path.name}`.\n"
-              "Read with acs_jax.config.load_filter_params; [tuning] records how they were made.")
-    save_filter_params(path, p, extra_tables={"tuning": meta}, header=header)
+              "Read with acs_jax.config.load_filter; [tuning] records how they were made.")
+    save_filter_params(path, p, extra_tables={"tuning": meta}, header=header, config=trainer.config)
     return meta

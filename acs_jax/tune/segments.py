@@ -11,7 +11,7 @@ exact states with the current parameters (one sequential pass, also giving the e
 BROAD RMSE); after each gradient step the final state of segment ``k`` becomes the start
 of segment ``k+1`` (:func:`advance_starts`), so the starts follow the parameters as they
 move, and are recomputed exactly every ``refresh`` steps. Segment 0 starts from
-:func:`acs_jax.filter.core.init` (with gradient: the initial covariances are tunable).
+`acs_jax.filter.state.init` (with gradient: the initial covariances are tunable).
 The gradient is truncated at segment boundaries (truncated back-propagation through
 time): effects that last longer than one window reach the loss only through the warm
 start. With ``L = T`` (one segment) the gradient is exact.
@@ -23,9 +23,9 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from acs_jax.calibration.model import prepare
-from acs_jax.filter.core import init, step
-from acs_jax.metrics import error_angles
+from acs_jax.filter.config import FilterConfig
+from acs_jax.filter.scan import MetricSums, Reference, scan
+from acs_jax.filter.state import init
 from acs_jax.tune.losses import LossSpec, reduce_losses
 from acs_jax.tune.objective import TuneData, recording_sums
 
@@ -57,38 +57,31 @@ def make_segments(data: TuneData, seg_len: int) -> SegData:
     return SegData(TuneData(inputs, q_ref, mask, has_ref), rec, first, R, n_s)
 
 
-def boundary_states(params, calib, data: TuneData, seg_len: int, use_mag: bool):
+def boundary_states(params, config: FilterConfig, calib, data: TuneData, seg_len: int):
     """Exact filter state at the start of every segment (leading axis R·n_s) and the exact
-    per-recording sums of squared (total, heading, inclination) error and the counts."""
-    corr = None if calib is None else prepare(calib)
+    per-recording sums of squared (total, heading, inclination) error and the counts
+    (one driver call per segment, :class:`~acs_jax.filter.scan.MetricSums`, state carried)."""
     n_s = data.length // seg_len
 
     def one_rec(inputs, q_ref, mask):
         xs = jax.tree.map(lambda a: a.reshape((n_s, seg_len) + a.shape[1:]), (inputs, q_ref, mask))
 
-        def samp(carry, x):
-            s, sq, n = carry
-            sample, qr, m = x
-            s, out = step(params, s, sample, corr, use_mag)
-            e = jnp.stack(error_angles(out.q, qr))
-            sq = sq + jnp.where(m, e * e, 0.0)
-            return (s, sq, n + m.astype(n.dtype)), None
-
         def seg(carry, x):
-            start = carry[0]
-            carry, _ = jax.lax.scan(samp, carry, x)
-            return carry, start
+            s, sums = carry
+            inp, qr, m = x
+            s_new, d = scan(params, config, inp, MetricSums(fast_atan2=False), Reference(qr, m), calib=calib, state=s)
+            return (s_new, sums + d), s
 
-        z = jnp.zeros((), q_ref.dtype)
-        (s, sq, n), starts = jax.lax.scan(seg, (init(params), jnp.zeros(3, q_ref.dtype), z), xs)
-        return starts, sq, n
+        zero = MetricSums().init(q_ref.dtype)
+        (_, sums), starts = jax.lax.scan(seg, (init(params), zero), xs)
+        return starts, sums.sq, sums.n
 
     starts, sq, n = jax.vmap(one_rec)(data.inputs, data.q_ref, data.mask)
     starts = jax.tree.map(lambda a: a.reshape((-1,) + a.shape[2:]), starts)
     return starts, sq, n
 
 
-def segment_loss(params, calib, seg: SegData, idx, starts, spec: LossSpec, use_mag: bool, chunk: int,
+def segment_loss(params, config: FilterConfig, calib, seg: SegData, idx, starts, spec: LossSpec, chunk: int,
                  rec_weights=None):
     """Loss over the segments ``idx`` (int array) warm-started from ``starts``.
 
@@ -101,7 +94,7 @@ def segment_loss(params, calib, seg: SegData, idx, starts, spec: LossSpec, use_m
     st = jax.tree.map(lambda a, b: jnp.where(first.reshape((-1,) + (1,) * (b.ndim - 1)), a[None], b), s_init, st)
 
     def f(i, q, m, h, s):
-        return recording_sums(params, calib, i, q, m, h, spec, use_mag, chunk, state=s)
+        return recording_sums(params, config, calib, i, q, m, h, spec, chunk, state=s)
 
     sums, counts, finals = jax.vmap(f)(sub.inputs, sub.q_ref, sub.mask, sub.has_ref, st)
     r = seg.rec[idx]

@@ -26,6 +26,7 @@ import numpy as np
 import optax
 
 from acs_jax.atomic import atomic_path
+from acs_jax.filter.config import FilterConfig
 from acs_jax.tune.free import FreeSet
 from acs_jax.tune.losses import LossSpec
 from acs_jax.tune.objective import TuneData
@@ -88,11 +89,11 @@ def _optimizer(lr: float, clip: float, lr_final: float = 1.0, steps: int = 1):
 
 # Module-level jitted functions (static: the hashable settings), so every Trainer with the
 # same settings and shapes shares one compilation (resumed runs, CV folds, tests).
-@partial(jax.jit, static_argnames=("free", "spec", "use_mag", "chunk", "opt"))
-def _train_step(theta, opt_state, idx, starts, w, params, calib, seg, free, spec, use_mag, chunk, opt):
+@partial(jax.jit, static_argnames=("free", "spec", "config", "chunk", "opt"))
+def _train_step(theta, opt_state, idx, starts, w, params, calib, seg, free, spec, config, chunk, opt):
     def loss_fn(th):
         p, c = free.merge(th, params, calib)
-        return segment_loss(p, c, seg, idx, starts, spec, use_mag, chunk, w)
+        return segment_loss(p, config, c, seg, idx, starts, spec, chunk, w)
 
     (loss, (per, finals)), g = jax.value_and_grad(loss_fn, has_aux=True)(theta)
     upd, opt_state = _optimizer(*opt).update(g, opt_state, theta)
@@ -101,10 +102,10 @@ def _train_step(theta, opt_state, idx, starts, w, params, calib, seg, free, spec
     return theta, opt_state, starts, loss, optax.global_norm(g)
 
 
-@partial(jax.jit, static_argnames=("free", "seg_len", "use_mag"))
-def _exact(theta, data, params, calib, free, seg_len, use_mag):
+@partial(jax.jit, static_argnames=("free", "seg_len", "config"))
+def _exact(theta, data, params, calib, free, seg_len, config):
     p, c = free.merge(theta, params, calib)
-    return boundary_states(p, c, data, seg_len, use_mag)
+    return boundary_states(p, config, c, data, seg_len)
 
 
 def _anon(d: TuneData) -> TuneData:
@@ -116,8 +117,10 @@ class Trainer:
     """Fit ``free`` entries of ``(params, calib)`` on ``train`` (validated on ``val``)."""
 
     def __init__(self, params, calib, free: FreeSet, train: TuneData, val: TuneData | None, spec: LossSpec,
-                 settings: TrainSettings):
+                 settings: TrainSettings, config: FilterConfig | None = None):
         self.base_params, self.base_calib, self.free = params, calib, free
+        # the structure is fixed while tuning; ``settings.use_mag`` decides 9D or 6D
+        self.config = config = (FilterConfig() if config is None else config).replace(use_mag=bool(settings.use_mag))
         self.train, self.val, self.spec, self.s = train, val, spec, settings
         s = settings
         if train.length % s.seg_len:
@@ -135,8 +138,8 @@ class Trainer:
         self.n_batch_rec = nb
         self.n_batch_seg = nb * self.n_seg if s.segments_per_step <= 0 else min(s.segments_per_step, nb * self.n_seg)
         self._train_step = lambda theta, opt_state, idx, starts, w: _train_step(
-            theta, opt_state, idx, starts, w, params, calib, self.seg, free, spec, s.use_mag, s.chunk, self._opt_args)
-        self._exact = lambda theta, data: _exact(theta, _anon(data), params, calib, free, s.seg_len, s.use_mag)
+            theta, opt_state, idx, starts, w, params, calib, self.seg, free, spec, config, s.chunk, self._opt_args)
+        self._exact = lambda theta, data: _exact(theta, _anon(data), params, calib, free, s.seg_len, config)
 
     # ------------------------------------------------------------------ pieces
     def theta0(self):
