@@ -76,5 +76,9 @@ def rmse_deg(angle_rad, mask=None):
 def broad_rmse(q_est, q_ref, mask=None) -> dict[str, float]:
     """BROAD metric of one recording: ``{"total", "heading", "inclination"}`` RMSE in degrees."""
     q_est = jnp.asarray(q_est)
+    # a missing (non-finite) reference sample is left out of all three: the inclination's
+    # safe norms would otherwise turn it into a zero error
+    ref_ok = jnp.all(jnp.isfinite(jnp.asarray(q_ref)), axis=-1)
+    mask = ref_ok if mask is None else ref_ok & jnp.asarray(mask, bool)
     t, h, i = error_angles(q_est, jnp.asarray(q_ref, q_est.dtype))
     return {k: float(np.asarray(rmse_deg(v, mask))) for k, v in (("total", t), ("heading", h), ("inclination", i))}
