@@ -30,19 +30,32 @@ def angle_deg(qa, qb) -> np.ndarray:
     return np.degrees(2.0 * np.arctan2(np.linalg.norm(v, axis=-1), w))
 
 
-def jax_run(params, gyr, acc, mag, temp, dt, use_mag=True, calib=None):
-    """The JAX filter's quaternions (``filter.run``; with ``calib``, a scan of ``core.step``
-    over the prepared :class:`Correction`, which compiles faster than ``run``'s in-jit inverse)."""
+def jax_run(params, gyr, acc, mag, temp, dt, use_mag=True, calib=None, correct_every=None, valid=None):
+    """The JAX filter's quaternions (``filter.run``) for float32 arrays; ``correct_every``
+    None: :class:`FilterConfig`'s default; ``valid``: False marks missing samples."""
+    import inspect
+
     import jax
     import jax.numpy as jnp
 
-    from acs_jax.export.constants import _prepare32
-    from acs_jax.filter import Inputs, init, run, step
+    from acs_jax.filter import Inputs, run
 
     n = len(dt)
     inp = Inputs(gyr=jnp.asarray(gyr, jnp.float32), acc=jnp.asarray(acc, jnp.float32),
                  mag=jnp.asarray(mag, jnp.float32), temp=jnp.asarray(temp, jnp.float32),
-                 dt=jnp.asarray(dt, jnp.float32), valid=jnp.ones(n, bool))
+                 dt=jnp.asarray(dt, jnp.float32), valid=jnp.ones(n, bool) if valid is None else jnp.asarray(valid, bool))
+    if "config" in inspect.signature(run).parameters:  # run(params, config, inputs, calib)
+        from acs_jax.filter.config import FilterConfig
+
+        cfg = FilterConfig(use_mag=bool(use_mag)) if correct_every is None else FilterConfig(
+            correct_every=int(correct_every), use_mag=bool(use_mag))
+        return np.asarray(run(params, cfg, inp, calib).q)
+    # the one-module filter: correct_every is a parameter, a calibration goes through core.step
+    from acs_jax.export.constants import _prepare32
+    from acs_jax.filter import init, step
+
+    if correct_every is not None:
+        params = params.replace(correct_every=correct_every)
     if calib is None:
         return np.asarray(run(params, inp, use_mag=use_mag).q)
     corr = _prepare32(calib)

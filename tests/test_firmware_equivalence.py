@@ -56,15 +56,15 @@ def test_c_matches_jax_when_inputs_saturate_and_dt_jumps(params, filters):
     """The C's saturation shortcut (unclipped vectors are passed through after one exact
     test) and its dt-keyed coefficient cache agree with JAX's clip and per-sample
     coefficients, also for dt = 0 and dt beyond DT_MAX."""
-    from acs_jax.filter import core
+    from acs_jax.export.constants import SATURATION as S
 
     v = simulate(N, seed=3, jitter=0.1)
-    v["gyr"][1500] = [1.5 * core._GYR_MAX, -0.01, 0.02]  # beyond the bounds: clipped
-    v["acc"][1600] = [0.5, -3.0 * core._ACC_MAX, 9.0]
-    v["mag"][1700] = [2.0 * core._MAG_MAX, 0.0, -40.0]
-    v["acc"][1800] = [core._ACC_MAX, 0.0, 0.0]  # exactly at the bound: kept
+    v["gyr"][1500] = [1.5 * S["GYR_MAX"], -0.01, 0.02]  # beyond the bounds: clipped
+    v["acc"][1600] = [0.5, -3.0 * S["ACC_MAX"], 9.0]
+    v["mag"][1700] = [2.0 * S["MAG_MAX"], 0.0, -40.0]
+    v["acc"][1800] = [S["ACC_MAX"], 0.0, 0.0]  # exactly at the bound: kept
     v["dt"][1900:1905] = 0.0
-    v["dt"][2000] = 3.0 * core._DT_MAX
+    v["dt"][2000] = 3.0 * S["DT_MAX"]
     for use_mag in (True, False):
         err = angle_deg(_c(filters[use_mag], v), jax_run(params, **v, use_mag=use_mag))
         assert err.max() <= TOL_DEG, f"use_mag={use_mag}: max {err.max():.2e} deg"
@@ -84,14 +84,13 @@ CHUNK = 16384
 @needs_data(*REAL)
 def test_c_matches_jax_on_whole_real_recordings(params, filters):
     from acs_jax.cli.firmware_run import load_any
-    from acs_jax.filter import run_chunked, to_inputs
+    from acs_jax.filter import to_inputs
 
     for rel in REAL:
         rec = load_any(data_root() / rel)
         inp = to_inputs(rec)
-        inp = type(inp)(*(getattr(inp, f)[:CHUNK] for f in ("gyr", "acc", "mag", "temp", "dt", "valid")))
-        qj = run_chunked(params, inp, chunk=CHUNK)
-        v = {k: np.asarray(getattr(inp, k)) for k in ("gyr", "acc", "mag", "temp", "dt")}
+        v = {k: np.asarray(getattr(inp, k))[:CHUNK] for k in ("gyr", "acc", "mag", "temp", "dt")}
+        qj = jax_run(params, **v)
         err = angle_deg(_c(filters[True], v), qj)
         assert err.max() <= TOL_DEG, f"{rel}: max {err.max():.2e} deg"
 

@@ -18,6 +18,7 @@ from acs_jax.export.host import host_filter
 from acs_jax.filter import FilterParams
 
 F32 = st.floats(width=32, allow_nan=False, allow_infinity=False)
+ANY32 = st.floats(width=32)  # NaN and +-Inf included
 PHYS = st.floats(-2000.0, 2000.0, width=32)
 vec = st.lists(F32, min_size=3, max_size=3)
 sample = st.tuples(vec, vec, vec, F32, F32)
@@ -44,6 +45,22 @@ def test_any_finite_inputs_keep_a_unit_quaternion(filters, samples, use_mag, ali
     for g, a, m, temp, dt in samples:
         f.update(g, a, m, temp, dt)
         _ok(f)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(samples=st.lists(st.tuples(*(st.lists(ANY32, min_size=3, max_size=3),) * 3, ANY32, ANY32), min_size=1, max_size=40),
+       use_mag=st.booleans(), aligned=st.booleans())
+def test_any_inputs_nan_and_inf_included_keep_a_unit_quaternion(filters, samples, use_mag, aligned):
+    """The NaN rule (D6): a sample with a non-finite input is held (the attitude does not
+    move on it), so no input whatever gives a NaN or a non-unit output."""
+    f = filters[use_mag]
+    f.reset([1.0, 0.0, 0.0, 0.0] if aligned else None)
+    for g, a, m, temp, dt in samples:
+        before = f.quat
+        f.update(g, a, m, temp, dt)
+        _ok(f)
+        if not np.all(np.isfinite(np.r_[g, a, m, temp, dt])):
+            assert np.array_equal(f.quat.view(np.uint32), before.view(np.uint32))
 
 
 @settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -97,14 +114,35 @@ def test_ten_million_updates(filters):
     assert 1 - 1e-5 <= lo <= hi <= 1 + 1e-5
 
 
-@pytest.mark.skipif(shutil.which("clang") is None, reason="clang (libFuzzer) not installed (apt-get install clang)")
+def _fuzz_link_error(tmp_path) -> str | None:
+    """None when clang can link a trivial -fsanitize=fuzzer program, else why not (the
+    runtime is libclang-rt-*-dev on Debian, left out by --no-install-recommends)."""
+    if shutil.which("clang") is None:
+        return "clang (libFuzzer) not installed (apt-get install clang libclang-rt-dev)"
+    src = tmp_path / "probe.c"
+    src.write_text("#include <stddef.h>\n#include <stdint.h>\n"
+                   "int LLVMFuzzerTestOneInput(const uint8_t *d, size_t n);\n"
+                   "int LLVMFuzzerTestOneInput(const uint8_t *d, size_t n) { (void)d; (void)n; return 0; }\n")
+    r = subprocess.run(["clang", "-fsanitize=fuzzer,address,undefined", str(src), "-o", str(tmp_path / "probe")],
+                       capture_output=True, text=True)
+    if r.returncode != 0:
+        last = (r.stderr.strip().splitlines() or ["?"])[-1]
+        return f"clang cannot link -fsanitize=fuzzer (sanitizer runtime missing: apt-get install libclang-rt-dev): {last}"
+    return None
+
+
 def test_libfuzzer_harness_bounded(tmp_path):
+    why = _fuzz_link_error(tmp_path)
+    if why:
+        pytest.skip(why)
+    from acs_jax.export.firmware import C_UNITS
+
     export_firmware(FilterParams.default(), tmp_path / "fw")
     exe = tmp_path / "fuzz_update"
     r = subprocess.run(["clang", "-std=c99", "-O1", "-g", "-fsanitize=fuzzer,address,undefined",
                         "-fno-sanitize-recover=undefined", "-ffp-contract=off", "-I", str(tmp_path / "fw"),
-                        str(FIRMWARE_SRC / "fuzz" / "fuzz_update.c"), str(tmp_path / "fw" / "acs_filter.c"),
-                        str(tmp_path / "fw" / "acs_math.c"), "-lm", "-o", str(exe)], capture_output=True, text=True)
+                        str(FIRMWARE_SRC / "fuzz" / "fuzz_update.c"), *(str(tmp_path / "fw" / c) for c in C_UNITS),
+                        "-lm", "-o", str(exe)], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     (tmp_path / "corpus").mkdir()
     r = subprocess.run([str(exe), "-max_total_time=8", "-seed=1", "-timeout=60", "-rss_limit_mb=4096", str(tmp_path / "corpus")],

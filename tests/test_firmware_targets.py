@@ -57,7 +57,9 @@ def test_qemu_run_is_bit_equal_to_host(work, target):
 def test_instruction_count_is_deterministic_and_in_budget(work, tmp_path):
     d, q_host = work
     v = load_vector("broad_29_stationary_magnet")
-    ce = int(FilterParams.default().values()["correct_every"])
+    from acs_jax.export.firmware import resolve_config
+
+    ce = resolve_config(FilterParams.default()).correct_every  # the exported default schedule
     n = 1 + 2 * ce  # one warm-up update, then two whole correction intervals
     arrays = [v[k][200:200 + n] for k in ("gyr", "acc", "mag", "temp", "dt")]
     T.write_vector_header(tmp_path / "vector_data.h", *arrays, use_mag=True, q0=q_host[199])
@@ -67,7 +69,7 @@ def test_instruction_count_is_deterministic_and_in_budget(work, tmp_path):
     assert a == b and len(a) == n
     c = np.asarray(a[1:])
     # two kinds of update: propagation only, and every ce-th one with the corrections
-    # (M4F, hardware float; 2026-12-12: 228 and 835, mean over an interval 279)
+    # (M4F, hardware float, -flto; 2026-12-17: 235 and 821, mean over an interval 282)
     assert np.sum(c > 400) == 2  # the two correction updates
     assert 150 < np.median(c) < 260 and 500 < c.max() < 1100
     assert c.mean() < 304  # x-io Fusion's FusionAhrsUpdate, same flags and count (benchmarks/firmware.py)

@@ -8,9 +8,11 @@ from pathlib import Path
 from acs_jax.cli.main import CLIError
 
 HELP = """Write acs_params.h (every frozen constant as an exact float32 hex literal, with name,
-unit and decimal value, and the SHA-256 of the parameter file) and copy the C99 filter
-(acs_filter.h/.c, acs_math.h/.c) into DIR. Build it with any C99 compiler, e.g.
-  gcc -std=c99 -O2 -ffp-contract=off -c DIR/acs_filter.c DIR/acs_math.c"""
+unit and decimal value, the SHA-256 of the parameter file, and the file's [config] as the
+defaults of the C's acs_settings) and copy the C99 filter (acs_filter, acs_inputs,
+acs_propagate, acs_correct, acs_align, acs_math .h/.c, acs_state.h, acs_settings.h) into
+DIR. Build it with any C99 compiler, e.g.
+  gcc -std=c99 -O2 -flto -ffp-contract=off -c DIR/acs_*.c"""
 
 
 def register(sub) -> None:
@@ -42,6 +44,13 @@ def run(args) -> int:
 
     try:
         params = load_filter_params(args.params)
+        config = None
+        try:
+            from acs_jax.config import load_filter_config
+        except ImportError:
+            load_filter_config = None
+        if load_filter_config is not None:
+            config = load_filter_config(args.params)
     except (KeyError, ValueError) as e:
         raise CLIError(str(e.args[0] if e.args else e)) from None
     if not (args.rate > 0):
@@ -59,7 +68,7 @@ def run(args) -> int:
         if calib_path != args.params:
             extra.append(calib_path)
     written = export_firmware(params, args.out, calib, source=args.params, notes=notes, rate_hz=args.rate,
-                              extra_sources=extra)
+                              extra_sources=extra, config=config)
     for w in written:
         print(w)
     return 0

@@ -1,7 +1,7 @@
 """The frozen constants of the exported firmware, computed by JAX in float32.
 
 Every number the C filter uses is produced here by the *same* float32 operations the JAX
-step (:mod:`acs_jax.filter.core`) performs on the parameters, so the C and JAX see
+step (:mod:`acs_jax.filter`) performs on the parameters, so the C and JAX see
 bit-identical constants:
 
 * constrained values ``exp(raw)`` (or ``lo + (hi − lo) σ(raw)``), as ``params.<name>``;
@@ -23,12 +23,31 @@ import jax.numpy as jnp
 import numpy as np
 
 from acs_jax.calibration.model import Calibration, Correction, prepare
-from acs_jax.filter import core
 from acs_jax.filter.params import FilterParams
+
+try:  # the filter split into parts (acs_jax.filter.ops holds the shared constants)
+    from acs_jax.filter import ops as _ops
+
+    _K = dict(TWO_PI=_ops.TWO_PI, REST_SHARPNESS=_ops.REST_SHARPNESS, GYR_MAX=_ops.GYR_MAX, ACC_MAX=_ops.ACC_MAX,
+              MAG_MAX=_ops.MAG_MAX, TEMP_MIN=_ops.TEMP_MIN, TEMP_MAX=_ops.TEMP_MAX, DT_MAX=_ops.DT_MAX)
+    _earth_lp_constants = _ops.earth_lp_constants
+except ImportError:  # the one-module filter (acs_jax.filter.core)
+    from acs_jax.filter import core as _core
+
+    _K = dict(TWO_PI=_core._TWO_PI, REST_SHARPNESS=_core._REST_SHARPNESS, GYR_MAX=_core._GYR_MAX,
+              ACC_MAX=_core._ACC_MAX, MAG_MAX=_core._MAG_MAX, TEMP_MIN=_core._TEMP_MIN, TEMP_MAX=_core._TEMP_MAX,
+              DT_MAX=_core._DT_MAX)
+    _earth_lp_constants = _core.earth_lp_constants
 
 __all__ = ["Constant", "filter_constants", "calibration_constants", "REST_SHARPNESS"]
 
-REST_SHARPNESS = core._REST_SHARPNESS
+REST_SHARPNESS = _K["REST_SHARPNESS"]
+SATURATION = {k: _K[k] for k in ("GYR_MAX", "ACC_MAX", "MAG_MAX", "TEMP_MIN", "TEMP_MAX", "DT_MAX")}
+
+
+def _values(p):
+    """The parameters as read by the filter: ``p.unwrap()`` where parameter sets have it."""
+    return p.unwrap() if hasattr(type(p), "unwrap") else p
 
 
 @dataclass(frozen=True)
@@ -43,11 +62,12 @@ class Constant:
 
 
 @jax.jit
-def _derived(p: FilterParams) -> dict:
-    two_pi = core._TWO_PI
-    w2, z2, h_max = core.earth_lp_constants(p)
+def _derived(params: FilterParams) -> dict:
+    two_pi = _K["TWO_PI"]
+    w2, z2, h_max = _earth_lp_constants(params)
+    p = _values(params)
     return {
-        "values": {n: p.value(n) for n in p.raw},
+        "values": {n: params.value(n) for n in type(params).names()},
         "LP_GYR_W": -two_pi * p.lp_gyr_hz,
         "LP_ACC_W": -two_pi * p.lp_acc_hz,
         "LP_MAG_W": -two_pi * p.lp_mag_hz,
@@ -66,12 +86,12 @@ def _derived(p: FilterParams) -> dict:
     }
 
 
-# Parameters the C reads directly (the others enter through a derived constant).
+# Parameters the C reads directly (the others enter through a derived constant; a
+# correct_every parameter is informational: the C takes it from its settings struct).
 _USED_DIRECT = {
     "gravity", "align_settle_s", "acc_gate_threshold", "acc_gate_sharpness", "acc_gate_gain",
     "mag_norm_threshold", "mag_norm_sharpness", "mag_dip_threshold", "mag_dip_sharpness",
     "mag_gate_gain", "mag_ref_tau", "rest_gyr_threshold", "rest_acc_threshold", "rest_hold", "bias_motion_gain",
-    "correct_every",
 }
 
 _DERIVED_DOC = {
@@ -106,12 +126,12 @@ def filter_constants(params: FilterParams) -> list[Constant]:
         out.append(Constant(s.name.upper(), _f32(d["values"][s.name]), s.unit, s.doc, s.name in _USED_DIRECT))
     out.append(Constant("REST_SHARPNESS", _f32(REST_SHARPNESS), "-", "steepness of the rest-detection smooth steps"))
     for name, v, unit, doc in (
-        ("GYR_MAX", core._GYR_MAX, "rad/s", "input saturation: |gyr| per axis"),
-        ("ACC_MAX", core._ACC_MAX, "m/s^2", "input saturation: |acc| per axis"),
-        ("MAG_MAX", core._MAG_MAX, "uT", "input saturation: |mag| per axis"),
-        ("TEMP_MIN", core._TEMP_MIN, "degC", "input saturation: lowest temperature"),
-        ("TEMP_MAX", core._TEMP_MAX, "degC", "input saturation: highest temperature"),
-        ("DT_MAX", core._DT_MAX, "s", "input saturation: longest time step (dt is clipped to [0, DT_MAX])"),
+        ("GYR_MAX", _K["GYR_MAX"], "rad/s", "input saturation: |gyr| per axis"),
+        ("ACC_MAX", _K["ACC_MAX"], "m/s^2", "input saturation: |acc| per axis"),
+        ("MAG_MAX", _K["MAG_MAX"], "uT", "input saturation: |mag| per axis"),
+        ("TEMP_MIN", _K["TEMP_MIN"], "degC", "input saturation: lowest temperature"),
+        ("TEMP_MAX", _K["TEMP_MAX"], "degC", "input saturation: highest temperature"),
+        ("DT_MAX", _K["DT_MAX"], "s", "input saturation: longest time step (dt is clipped to [0, DT_MAX])"),
     ):
         out.append(Constant(name, _f32(v), unit, doc))
     for k, (unit, doc) in _DERIVED_DOC.items():

@@ -4,7 +4,14 @@
 
 * ``acs_params.h`` — generated (:mod:`acs_jax.export.header`), every constant an exact
   float32 hex literal computed by JAX (:mod:`acs_jax.export.constants`);
-* ``acs_filter.h/.c``, ``acs_math.h/.c`` — copied from ``firmware_export/`` unchanged.
+* the hand-written C (:data:`C_SOURCES`: ``acs_filter``, ``acs_inputs``, ``acs_propagate``,
+  ``acs_correct``, ``acs_align``, ``acs_math`` .h/.c, ``acs_state.h``, ``acs_settings.h``) —
+  copied from ``firmware_export/`` unchanged.
+
+The structural settings (:class:`acs_jax.filter.config.FilterConfig`: ``correct_every``,
+``use_mag``) are run-time settings of the C (``acs_settings`` at ``acs_init``); the header
+carries the exported config as their defaults (``ACS_DEFAULT_CORRECT_EVERY``,
+``ACS_DEFAULT_USE_MAG``). See :func:`resolve_config` for where ``correct_every`` comes from.
 """
 
 from __future__ import annotations
@@ -14,17 +21,40 @@ import math
 import shutil
 from pathlib import Path
 
+import numpy as np
+
 from acs_jax.atomic import atomic_write
 from acs_jax.calibration.model import Calibration, Correction
 from acs_jax.config import REPO_ROOT
 from acs_jax.export.constants import calibration_constants, filter_constants
 from acs_jax.export.header import render_header
+from acs_jax.filter.config import FilterConfig
 from acs_jax.filter.params import FilterParams
 
-__all__ = ["FIRMWARE_SRC", "C_SOURCES", "export_firmware", "sha256_file", "render_params_header"]
+__all__ = ["FIRMWARE_SRC", "C_SOURCES", "C_UNITS", "export_firmware", "sha256_file", "render_params_header",
+           "resolve_config"]
 
 FIRMWARE_SRC = Path(__file__).resolve().parents[1] / "_firmware" if (Path(__file__).resolve().parents[1] / "_firmware").is_dir() else REPO_ROOT / "firmware_export"  # a wheel's copy (setup.py), else the checkout's
-C_SOURCES = ("acs_filter.h", "acs_filter.c", "acs_math.h", "acs_math.c")
+# one concept per .c/.h pair (x-io Fusion's layout); acs_filter composes them
+C_UNITS = ("acs_filter.c", "acs_inputs.c", "acs_propagate.c", "acs_correct.c", "acs_align.c", "acs_math.c")
+C_SOURCES = ("acs_settings.h", "acs_state.h", *(n for c in C_UNITS for n in (c[:-2] + ".h", c)))
+
+
+def resolve_config(params, config: FilterConfig | None = None) -> FilterConfig:
+    """The structural settings to export: ``config`` if given; else a ``correct_every``
+    still held by ``params`` (older parameter sets), rounded as the JAX step rounded it
+    (``max(round(N), 1)``, half to even); else :class:`FilterConfig`'s defaults."""
+    if config is not None:
+        return config
+    try:
+        ce = getattr(params, "correct_every", None)
+    except (AttributeError, KeyError):
+        ce = None
+    if ce is None:
+        return FilterConfig()
+    ce = getattr(ce, "value", ce)  # a stored Param
+    n = int(max(np.round(np.float32(np.asarray(ce, np.float32))), 1.0))
+    return FilterConfig(correct_every=n)
 
 
 def sha256_file(path: str | Path) -> str:
@@ -33,8 +63,10 @@ def sha256_file(path: str | Path) -> str:
 
 def render_params_header(params: FilterParams, calib: Calibration | Correction | None = None,
                          source: str = "(defaults)", sha256: str = "-", notes: list[str] | None = None,
-                         rate_hz: float = 100.0) -> str:
-    """Text of ``acs_params.h`` for these parameters (and calibration, None = identity)."""
+                         rate_hz: float = 100.0, config: FilterConfig | None = None) -> str:
+    """Text of ``acs_params.h`` for these parameters (and calibration, None = identity);
+    ``config``: the settings' defaults (None: :func:`resolve_config`)."""
+    cfg = resolve_config(params, config)
     consts = filter_constants(params)
     on, k, cc = calibration_constants(calib)
     vals = {c.name: float(c.value) for c in consts}
@@ -45,16 +77,18 @@ def render_params_header(params: FilterParams, calib: Calibration | Correction |
     notes = list(notes or [])
     if not on:
         notes.append("no calibration: identity (the correction stage is compiled out)")
-    return render_header(consts, on, k, cc, source, sha256, notes, rate_hz, counts)
+    return render_header(consts, on, k, cc, source, sha256, notes, rate_hz, counts, cfg)
 
 
 def export_firmware(params: FilterParams, out_dir: str | Path, calib: Calibration | Correction | None = None,
                     source: str | Path | None = None, notes: list[str] | None = None,
-                    rate_hz: float = 100.0, extra_sources: list[str | Path] = ()) -> list[Path]:
+                    rate_hz: float = 100.0, extra_sources: list[str | Path] = (),
+                    config: FilterConfig | None = None) -> list[Path]:
     """Write the header and copy the C sources into ``out_dir``; returns the written paths.
 
     ``source`` is the parameter file (its SHA-256 goes into the header); ``extra_sources``
-    (e.g. a separate calibration file) are hashed along with it.
+    (e.g. a separate calibration file) are hashed along with it; ``config`` gives the
+    defaults of the C's settings (None: :func:`resolve_config`).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -64,7 +98,7 @@ def export_firmware(params: FilterParams, out_dir: str | Path, calib: Calibratio
         src = ", ".join(str(f) for f in files)
     else:
         sha, src = "-", "(in-memory parameters)"
-    text = render_params_header(params, calib, src, sha, notes, rate_hz)
+    text = render_params_header(params, calib, src, sha, notes, rate_hz, config)
     written = []
     with atomic_write(out / "acs_params.h") as f:
         f.write(text)

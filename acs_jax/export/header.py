@@ -49,8 +49,14 @@ def _decimal(x) -> str:
 
 
 def render_header(consts: list[Constant], calib_on: bool, temp_k: int, calib_consts: list[Constant],
-                  source: str, sha256: str, notes: list[str], rate_hz: float, counts: dict[str, int]) -> str:
-    """The complete text of ``acs_params.h``."""
+                  source: str, sha256: str, notes: list[str], rate_hz: float, counts: dict[str, int],
+                  config=None) -> str:
+    """The complete text of ``acs_params.h`` (``config``: a FilterConfig, the defaults of
+    the C's acs_settings; None: FilterConfig())."""
+    if config is None:
+        from acs_jax.filter.config import FilterConfig
+
+        config = FilterConfig()
     out = [
         "/*",
         " * acs_params.h - frozen parameters of the acs_jax attitude filter.",
@@ -73,6 +79,15 @@ def render_header(consts: list[Constant], calib_on: bool, temp_k: int, calib_con
         tag = "" if c.used else " (informational)"
         out.append(f"/* {c.name.lower()} [{c.unit}] = {_decimal(c.value)}{tag}: {c.doc} */")
         out.append(f"#define ACS_{c.name} {_lit(c.value)}")
+    out += [
+        "",
+        "/* ---- defaults of the structural settings (acs_settings.h; acs_jax.filter.config.FilterConfig):",
+        " *      run-time settings of the C, given at acs_init */",
+        f"/* correct_every [samples] = {int(config.correct_every)}: corrections on every N-th sample */",
+        f"#define ACS_DEFAULT_CORRECT_EVERY {int(config.correct_every)}UL",
+        f"/* use_mag [-] = {int(bool(config.use_mag))}: 1 9-axis, 0 6-axis */",
+        f"#define ACS_DEFAULT_USE_MAG {int(bool(config.use_mag))}",
+    ]
     out += [
         "",
         "/* ---- nominal sample rate and the alignment counts it implies (informational: the",

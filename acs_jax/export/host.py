@@ -22,9 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
-from acs_jax.export.firmware import C_SOURCES, FIRMWARE_SRC, export_firmware
+from acs_jax.export.firmware import C_SOURCES, C_UNITS, FIRMWARE_SRC, export_firmware, resolve_config
 
-__all__ = ["STRICT_FLAGS", "cache_dir", "build_host", "CFilter", "host_filter", "FirmwareBuildError"]
+__all__ = ["STRICT_FLAGS", "cache_dir", "build_host", "CFilter", "host_filter", "FirmwareBuildError", "StateStruct",
+           "SettingsStruct", "state_fields"]
 
 STRICT_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-pedantic", "-Wdouble-promotion", "-Werror", "-ffp-contract=off")
 BINDING_SRC = FIRMWARE_SRC / "host" / "acs_binding.c"
@@ -64,8 +65,7 @@ def build_host(src_dir: str | Path, opt: str = "-O2", extra_flags: tuple[str, ..
     out.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=out.parent) as tmp:
         lib = Path(tmp) / out.name
-        cmd = [cc, *flags, "-I", str(src), "-o", str(lib), str(src / "acs_filter.c"), str(src / "acs_math.c"),
-               str(BINDING_SRC), "-lm"]
+        cmd = [cc, *flags, "-I", str(src), "-o", str(lib), *(str(src / c) for c in C_UNITS), str(BINDING_SRC), "-lm"]
         r = subprocess.run(cmd, capture_output=True, text=True)
         if r.returncode != 0:
             raise FirmwareBuildError(f"{src}: host build failed: {' '.join(cmd)}\n{r.stderr.strip()}")
@@ -85,14 +85,18 @@ def _ptr(a: np.ndarray | None):
 
 
 class CFilter:
-    """One instance of the C filter (its state lives in a ctypes buffer)."""
+    """One instance of the C filter (its state lives in a ctypes buffer).
 
-    def __init__(self, lib_path: str | Path, use_mag: bool = True, q0=None):
+    ``use_mag`` / ``correct_every``: the C's ``acs_settings`` (None: the defaults exported
+    in the library's ``acs_params.h``, ``acs_settings_default``)."""
+
+    def __init__(self, lib_path: str | Path, use_mag: bool | None = None, q0=None, correct_every: int | None = None):
         self.lib = ctypes.CDLL(str(lib_path))
         L = self.lib
         L.acs_state_sizeof.restype = ctypes.c_ulong
-        L.acs_init.argtypes = [ctypes.c_void_p, ctypes.c_int]
-        L.acs_init_q.argtypes = [ctypes.c_void_p, _F, ctypes.c_int]
+        L.acs_settings_default.argtypes = [ctypes.c_void_p]
+        L.acs_init.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+        L.acs_init_q.argtypes = [ctypes.c_void_p, _F, ctypes.c_void_p]
         L.acs_update.argtypes = [ctypes.c_void_p, _F, _F, _F, ctypes.c_float, ctypes.c_float]
         L.acs_get_quat.argtypes = [ctypes.c_void_p, _F]
         L.acs_get_rpy.argtypes = [ctypes.c_void_p, _F]
@@ -101,16 +105,29 @@ class CFilter:
             getattr(L, name).restype = ctypes.c_float
             getattr(L, name).argtypes = [ctypes.c_float] * n
         self.state_size = int(L.acs_state_sizeof())
+        if self.state_size != ctypes.sizeof(StateStruct):
+            raise FirmwareBuildError(f"{lib_path}: acs_state is {self.state_size} bytes, the ctypes mirror "
+                                     f"(acs_jax.export.host.StateStruct) {ctypes.sizeof(StateStruct)}: they have drifted apart")
         self._state = ctypes.create_string_buffer(self.state_size)
-        self.use_mag = bool(use_mag)
+        self.settings = SettingsStruct()
+        L.acs_settings_default(ctypes.byref(self.settings))
+        if use_mag is not None:
+            self.settings.use_mag = int(bool(use_mag))
+        if correct_every is not None:
+            n = int(correct_every)
+            if n != correct_every or n < 1:
+                raise ValueError(f"correct_every must be a whole number >= 1, got {correct_every!r}")
+            self.settings.correct_every = n
+        self.use_mag = bool(self.settings.use_mag)
+        self.correct_every = int(self.settings.correct_every)
         self.reset(q0)
 
     def reset(self, q0=None) -> None:
         if q0 is None:
-            self.lib.acs_init(self._state, int(self.use_mag))
+            self.lib.acs_init(self._state, ctypes.byref(self.settings))
         else:
             q = _arr(q0)
-            self.lib.acs_init_q(self._state, _ptr(q), int(self.use_mag))
+            self.lib.acs_init_q(self._state, _ptr(q), ctypes.byref(self.settings))
 
     def update(self, gyr, acc, mag=None, temp: float = 25.0, dt: float = 0.01) -> np.ndarray:
         """One sample (SI units); returns the quaternion (w, x, y, z) body→ENU."""
@@ -170,22 +187,38 @@ class CFilter:
         return float(self.lib.acs_atan2f(y, x))
 
 
-def host_filter(params, calib=None, use_mag: bool = True, q0=None, workdir: str | Path | None = None) -> CFilter:
-    """Export ``params`` (+ ``calib``) into a cache directory, build it, return a :class:`CFilter`."""
+def host_filter(params, calib=None, use_mag: bool | None = None, q0=None, workdir: str | Path | None = None,
+                config=None) -> CFilter:
+    """Export ``params`` (+ ``calib``) into a cache directory, build it, return a :class:`CFilter`.
+
+    ``config`` (a :class:`~acs_jax.filter.config.FilterConfig`): its ``correct_every`` (and,
+    unless ``use_mag`` is given, its ``use_mag``) are the filter's settings; None:
+    :func:`acs_jax.export.firmware.resolve_config` (a ``correct_every`` in ``params``, else
+    the defaults). ``use_mag`` None: the config's (True by default)."""
     from acs_jax.export.firmware import render_params_header
 
-    text = render_params_header(params, calib)
+    cfg = resolve_config(params, config)
+    text = render_params_header(params, calib, config=cfg)
     key = hashlib.sha256(text.encode()).hexdigest()[:24]
     d = Path(workdir) if workdir else cache_dir() / "src" / key
     if not (d / "acs_params.h").exists() or (d / "acs_params.h").read_text() != text or any(
-        (d / n).read_bytes() != (FIRMWARE_SRC / n).read_bytes() for n in C_SOURCES
+        not (d / n).exists() or (d / n).read_bytes() != (FIRMWARE_SRC / n).read_bytes() for n in C_SOURCES
     ):
-        export_firmware(params, d, calib)
-    return CFilter(build_host(d), use_mag=use_mag, q0=q0)
+        export_firmware(params, d, calib, config=cfg)
+    return CFilter(build_host(d), use_mag=cfg.use_mag if use_mag is None else use_mag, q0=q0,
+                   correct_every=cfg.correct_every)
+
+
+class SettingsStruct(ctypes.Structure):
+    """ctypes mirror of ``acs_settings`` (acs_settings.h)."""
+
+    _fields_ = [("correct_every", ctypes.c_ulong), ("use_mag", ctypes.c_int)]
 
 
 class StateStruct(ctypes.Structure):
-    """ctypes mirror of ``acs_state`` (field order and types as in acs_filter.h)."""
+    """ctypes mirror of ``acs_state`` (acs_state.h), every field in order; checked field by
+    field (name, offset, size) against the C by tests/test_firmware_export.py, and its size
+    at every :class:`CFilter` load."""
 
     _fields_ = [
         ("q", ctypes.c_float * 4), ("p_tilt", ctypes.c_float), ("p_yaw", ctypes.c_float),
@@ -196,13 +229,16 @@ class StateStruct(ctypes.Structure):
         ("align_acc", ctypes.c_float * 3), ("align_mag", ctypes.c_float * 3), ("align_n", ctypes.c_float),
         ("phase", ctypes.c_ulong), ("n_since", ctypes.c_ulong), ("dt_since", ctypes.c_float),
         ("phi", ctypes.c_float * 3), ("acc_sum", ctypes.c_float * 3), ("acc_x", ctypes.c_float * 3),
-        ("rest_acc", ctypes.c_float),
-        ("aligned", ctypes.c_ubyte), ("started", ctypes.c_ubyte), ("use_mag", ctypes.c_ubyte),
+        ("rest_acc", ctypes.c_float), ("correct_every", ctypes.c_ulong),
+        ("use_mag", ctypes.c_ubyte), ("aligned", ctypes.c_ubyte), ("started", ctypes.c_ubyte),
         ("cache_ok", ctypes.c_ubyte),
+        ("c_key", ctypes.c_uint32), ("c_dt", ctypes.c_float), ("c_a_gyr", ctypes.c_float),
+        ("c2_key", ctypes.c_uint32), ("c_a_acc", ctypes.c_float), ("c_a_mag", ctypes.c_float),
+        ("cache2_ok", ctypes.c_ubyte),
     ]
 
 
 def state_fields(f: CFilter) -> dict:
     """The filter state as a dict of NumPy float32 arrays (fields of ``acs_state``)."""
-    s = StateStruct.from_buffer_copy(f.state_bytes()[: ctypes.sizeof(StateStruct)])
+    s = StateStruct.from_buffer_copy(f.state_bytes())
     return {name: np.array(getattr(s, name), dtype=np.float32) for name, _ in StateStruct._fields_}  # counters exact below 2**24

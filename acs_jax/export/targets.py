@@ -12,7 +12,8 @@ cortex-m4f       ``-mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard`` 
 ================ ====================================================== ===============
 
 All builds use ``-ffp-contract=off`` (no fused multiply-add on the M4F), so every target
-computes the same float32 roundings as the host build.
+computes the same float32 roundings as the host build; linked images are built with
+``-flto`` (see :func:`build_elf`).
 
 **Instruction counting** (:func:`count_instructions`): QEMU runs the ``-DACS_COUNT``
 build with ``-singlestep -d exec,nochain``, so every executed instruction is its own
@@ -38,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from acs_jax.export.firmware import FIRMWARE_SRC
+from acs_jax.export.firmware import C_UNITS, FIRMWARE_SRC
 
 __all__ = ["TARGETS", "Target", "have_toolchain", "have_qemu", "write_vector_header", "build_elf", "run_qemu",
            "parse_quat_lines", "count_instructions", "count_by_function", "object_sizes", "image_sizes", "TargetError"]
@@ -88,8 +89,11 @@ def _run(cmd, what: str, timeout: float = 300.0, **kw) -> subprocess.CompletedPr
     return r
 
 
-def write_vector_header(path: str | Path, gyr, acc, mag, temp, dt, use_mag: bool = True, q0=None) -> None:
-    """``vector_data.h``: N samples as float32 bit patterns (gyr, acc, mag, temp, dt)."""
+def write_vector_header(path: str | Path, gyr, acc, mag, temp, dt, use_mag: bool = True, q0=None,
+                        correct_every: int | None = None, align: bool = False) -> None:
+    """``vector_data.h``: N samples as float32 bit patterns (gyr, acc, mag, temp, dt), the
+    settings (``correct_every`` None: the exported default) and, for the counting build,
+    whether to start with alignment (``align``) instead of aligned at ``q0``."""
     n = len(dt)
     rows = np.column_stack([np.asarray(gyr, np.float32), np.asarray(acc, np.float32),
                             np.zeros((n, 3), np.float32) if mag is None else np.asarray(mag, np.float32),
@@ -99,6 +103,8 @@ def write_vector_header(path: str | Path, gyr, acc, mag, temp, dt, use_mag: bool
     q0w = np.asarray([1, 0, 0, 0] if q0 is None else q0, np.float32)
     lines = ["/* GENERATED test vector: gyr[3] acc[3] mag[3] temp dt per sample, float32 bits */",
              "#include <stdint.h>", f"#define ACS_VEC_N {n}UL", f"#define ACS_VEC_USE_MAG {int(bool(use_mag))}",
+             *([f"#define ACS_VEC_CORRECT_EVERY {int(correct_every)}UL"] if correct_every is not None else []),
+             *(["#define ACS_VEC_ALIGN 1"] if align else []),
              "static const float acs_vec_q0[4] = {" + ", ".join(f"{float(v).hex()}f" for v in q0w) + "};",
              "static const uint32_t acs_vec[ACS_VEC_N * 11UL] = {"]
     for i in range(0, words.size, 8):
@@ -112,8 +118,16 @@ def _cflags(t: Target, opt: str) -> list[str]:
 
 
 def build_elf(fw_dir: str | Path, target: str, out_dir: str | Path, vector_dir: str | Path | None = None,
-              count: bool = False, opt: str = "-O2", main: str = "vector_main.c") -> Path:
-    """Link a test program for ``target`` (vector runner or, ``main='size_main.c'``, the size probe)."""
+              count: bool = False, opt: str = "-O2", main: str = "vector_main.c",
+              lto: bool | None = None) -> Path:
+    """Link a test program for ``target`` (vector runner or, ``main='size_main.c'``, the size probe).
+
+    ``lto`` (None: on unless ``$ACS_LTO`` is "0"): compile and link with ``-flto``, so that
+    the filter's parts (one small .c file per concept) inline into ``acs_update`` as one
+    file would (Cortex-M4F: 235 instead of ~330 instructions between corrections); it
+    changes no rounding (``-ffp-contract=off`` holds at link time too)."""
+    if lto is None:
+        lto = os.environ.get("ACS_LTO", "1") != "0"
     t = TARGETS[target]
     fw, out = Path(fw_dir), Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -121,9 +135,9 @@ def build_elf(fw_dir: str | Path, target: str, out_dir: str | Path, vector_dir: 
     start = TARGET_SRC / ("startup_cm.c" if t.m_profile else "startup_arm.S")
     ld = TARGET_SRC / ("link_mps2.ld" if t.m_profile else "link_versatile.ld")
     inc = ["-I", fw, "-I", TARGET_SRC] + (["-I", vector_dir] if vector_dir else [])
-    cmd = [CROSS, *_cflags(t, opt), *(["-DACS_COUNT"] if count else []), *inc, "-nostartfiles",
+    cmd = [CROSS, *_cflags(t, opt), *(["-flto"] if lto else []), *(["-DACS_COUNT"] if count else []), *inc, "-nostartfiles",
            "--specs=nano.specs", "-T", ld, "-Wl,--gc-sections", "-o", elf, start, TARGET_SRC / "semihost.c",
-           TARGET_SRC / main, fw / "acs_filter.c", fw / "acs_math.c", "-lm"]
+           TARGET_SRC / main, *(fw / c for c in C_UNITS), "-lm"]
     _run(cmd, f"{target} build")
     return elf
 
@@ -239,12 +253,12 @@ def _size(paths) -> dict[str, int]:
 
 
 def object_sizes(fw_dir: str | Path, target: str, out_dir: str | Path, opt: str = "-O2") -> dict:
-    """``arm-none-eabi-size`` of the filter's objects (acs_filter.o + acs_math.o) and stack use."""
+    """``arm-none-eabi-size`` of the filter's objects (every unit of C_UNITS) and stack use."""
     t = TARGETS[target]
     fw, out = Path(fw_dir), Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     objs = []
-    for src in ("acs_filter.c", "acs_math.c"):
+    for src in C_UNITS:
         o = out / f"{Path(src).stem}-{target}.o"
         _run([CROSS, *_cflags(t, opt), "-fstack-usage", "-I", fw, "-c", "-o", o, fw / src], f"{target} compile")
         objs.append(o)

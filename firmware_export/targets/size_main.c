@@ -12,7 +12,7 @@ int main(void)
     static acs_state s;
     float g[3], a[3], m[3], q[4], rpy[3];
     int i, k;
-    acs_init(&s, 1);
+    acs_init(&s, 0); /* the exported default settings */
     for (k = 0; k < 4; ++k) {
         for (i = 0; i < 3; ++i) {
             g[i] = acs_in[i];
