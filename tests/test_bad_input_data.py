@@ -373,3 +373,9 @@ def test_repair_timestamps_cli(tmp_path, rec, capsys):
     assert main(["estimate", str(p), "--out", str(out), "--repair-timestamps"]) == 0
     assert "dropped 3 sample(s) with a duplicate time stamp" in capsys.readouterr().err
     assert np.loadtxt(out, delimiter=",", skiprows=1).shape == (rec.n - 3, 8)
+
+
+def test_plain_npz_sampling_rate_zero(tmp_path, rec):
+    p = tmp_path / "plain.npz"
+    np.savez(p, gyr=rec.gyr, acc=rec.acc, sampling_rate=np.array(0.0))
+    assert "sampling_rate = 0: must be a positive" in _err(load_recording, p)

@@ -20,9 +20,10 @@ Other layouts and units are described by a mapping; presets live in
     [format]
     name = "my logger"       # shown in messages
     delimiter = ","          # one character; "\\t" for tabs, " " for whitespace-separated
-    skip_rows = 0            # lines to skip before the header (or the data, without header)
-    header = true            # false: columns below are 0-based indices instead of names
-    sample_rate = 102.4      # Hz; needed when units.time = "samples" or there is no t column
+    decimal = "."            # "," for decimal commas (1,5); the delimiter must then be another
+    skip_rows = 0            # lines (≥ 0) to skip before the header (or the data, without header)
+    header = true            # false: columns below are 0-based indices (≥ 0) instead of names
+    sample_rate = 102.4      # Hz (> 0; alias rate_hz); needed when units.time = "samples" or there is no t column
     frame = "enu"            # earth frame of the reference quaternion (enu | ned)
 
     [columns]                # a name (header = true) or an index (header = false) per field
@@ -35,8 +36,14 @@ Other layouts and units are described by a mapping; presets live in
     time = "s"               # s | ms | us | ns | samples (a sample index; uses sample_rate)
     gyr = "deg/s"            # rad/s | deg/s
     acc = "g"                # m/s2 | g   (1 g = 9.80665 m/s²)
-    mag = "uT"               # uT | gauss | nT | mT | T
+    mag = "uT"               # uT | gauss | nT | mT | T | au (alias direction: arbitrary units, direction only)
     temp = "C"               # C | K
+
+Unknown tables and keys are errors naming them. ``au`` magnetometer data are scaled to a
+median norm of 50 µT (:func:`acs_jax.io.validate.mag_to_ut`). When the default layout's
+columns are missing, the error carries (``RecordingError.hint``, printed by the command
+line) a mapping for the file's own columns, guessed from their names
+(:func:`suggest_mapping`), ready to save and pass as ``--format``.
 
 Every column a mapping names must be present. The loader converts to SI and runs
 :func:`acs_jax.io.validate.validate` with the declared units, so a mapping that says deg/s
@@ -59,7 +66,8 @@ import numpy as np
 from acs_jax.atomic import atomic_write
 from acs_jax.recording import Recording, RecordingError
 
-__all__ = ["CsvFormat", "load_csv", "save_csv", "read_mapping", "DEFAULT_FORMAT", "header_matches", "STANDARD_GRAVITY"]
+__all__ = ["CsvFormat", "load_csv", "save_csv", "read_mapping", "DEFAULT_FORMAT", "header_matches", "STANDARD_GRAVITY",
+           "suggest_mapping"]
 
 STANDARD_GRAVITY = 9.80665
 _GYR = {"rad/s": 1.0, "deg/s": math.pi / 180.0}

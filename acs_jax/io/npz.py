@@ -47,7 +47,10 @@ def _plain_npz(d: dict, path: Path) -> Recording:
     if "t" in d:
         t = np.asarray(d["t"], dtype=np.float64).reshape(-1)
     else:
-        t = np.arange(gyr.shape[0], dtype=np.float64) / float(np.asarray(d["sampling_rate"]).reshape(-1)[0])
+        fs = float(np.asarray(d["sampling_rate"]).reshape(-1)[0])
+        if not np.isfinite(fs) or fs <= 0:
+            raise RecordingError(f"{path}: sampling_rate = {fs:g}: must be a positive number of Hz")
+        t = np.arange(gyr.shape[0], dtype=np.float64) / fs
 
     def opt(k, dtype=np.float64):
         return None if k not in d else np.asarray(d[k], dtype=dtype)

@@ -30,11 +30,21 @@ deg/s can have small numbers, so magnitude alone cannot decide. Two tests:
    ``p = −(∫ω dt) × u(t)``: ``s = Σ Δu·p / Σ p·p``. With consistent units ``s ≈ 1``; deg/s
    data read as rad/s gives ``s ≈ 1/57.3``, rad/s read as deg/s ``s ≈ 57.3``. The test only
    decides when the fit explains the data (R² ≥ 0.3 and enough rotation, i.e. a
-   recording with motion); the boundary is the geometric midpoint √57.3 ≈ 7.6.
+   recording with motion); the boundary is the geometric midpoint √57.3 ≈ 7.6. A weaker fit
+   (0.1 ≤ R² < 0.3: translation or vibration trials) decides only beyond 20 (or below 1/20):
+   consistent units give 0.7–1.3 on BROAD, −2 at worst on its fast-translation trials.
    External acceleration and noise only add scatter to ``Δu``, not bias.
 
 *Magnetometer* (gross factors only, since hard-iron offsets and nearby magnets are common):
-median ``‖m‖`` below 1 µT looks like gauss (Earth field 0.25–0.65 G), above 5000 µT like nT.
+a median ``‖m‖`` outside 5–5000 µT is an error naming the unit that would put the file's own
+numbers at 15–150 µT (tesla, mT, gauss, µT or nT); numbers of norm ≈ 1 are also suggested
+to be direction-only data (``--mag-units au``); a magnetometer reading zero in every sample
+suggests ``--no-mag``. Declared ``au`` (direction only) skips the range test.
+
+**Repairs** (on request): ``repair_timestamps=True`` drops the samples whose time stamp
+repeats the previous one (:func:`drop_duplicate_timestamps`) instead of refusing them, with
+a note in ``extras["warnings"]``. Reference rows that are not unit quaternions are found by
+:func:`clean_reference` (``acs-jax evaluate`` masks them out).
 """
 
 from __future__ import annotations
