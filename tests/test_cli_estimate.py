@@ -49,8 +49,8 @@ def _run(argv):
 
 def test_help_lists_every_option(capsys):
     for cmd, opts in (("estimate", ["--format", "--params", "--calib", "--no-mag", "--frame", "--imu-topic",
-                                    "--mag-topic", "--out"]),
-                      ("evaluate", ["--format", "--params", "--calib", "--no-mag", "--json", "--batch"])):
+                                    "--mag-topic", "--out", "--backend"]),
+                      ("evaluate", ["--format", "--params", "--calib", "--no-mag", "--json", "--batch", "--backend"])):
         with pytest.raises(SystemExit) as e:
             main([cmd, "--help"])
         assert e.value.code == 0
@@ -98,22 +98,31 @@ def test_six_axis_automatic_and_no_mag_flag(static_north, tmp_path, capsys):
 @pytest.fixture(scope="module")
 def fixture_run():
     """The filter called directly on the BROAD excerpt (the reference for the CLI tests)."""
-    from acs_jax.filter import FilterParams, run, to_inputs
+    from acs_jax.filter import FilterConfig, FilterParams, run, to_inputs
 
     rec = load_recording(FIX)
     p = FilterParams.default()
-    q = np.asarray(run(p, to_inputs(rec, dtype=p.dtype)).q)
+    q = np.asarray(run(p, FilterConfig(), to_inputs(rec, dtype=p.dtype)).q)
     return rec, q
 
 
 def test_estimate_equals_filter_run(fixture_run, tmp_path):
+    """``--backend jax`` writes exactly the quaternions of ``acs_jax.filter.run`` (float32
+    survives the CSV's %.9g), ``--backend c`` the C filter's, equal within float32 rounding."""
     rec, q = fixture_run
     out = tmp_path / "e.csv"
-    assert _run(["estimate", FIX, "--out", out]) == 0
+    assert _run(["estimate", FIX, "--backend", "jax", "--out", out]) == 0
     h, tab = _read_out(out)
     assert h == HEADER and tab.shape == (rec.n, 8)
     np.testing.assert_array_equal(tab[:, 0], rec.t)
-    np.testing.assert_array_equal(tab[:, 1:5], q.astype(np.float64))
+    np.testing.assert_array_equal(tab[:, 1:5].astype(np.float32), q)
+    if importlib.util.find_spec("ctypes") and __import__("shutil").which("gcc"):
+        out_c = tmp_path / "c.csv"
+        assert _run(["estimate", FIX, "--backend", "c", "--out", out_c]) == 0
+        _, tab_c = _read_out(out_c)
+        np.testing.assert_array_equal(tab_c[:, 0], rec.t)
+        np.testing.assert_allclose(tab_c[:, 1:5], tab[:, 1:5], atol=5e-6)
+        assert not np.array_equal(tab_c[:, 1:5], tab[:, 1:5])  # two implementations really ran
     # angles: intrinsic z-y'-x'' (yaw, pitch, roll) of the same quaternion, by scipy
     ypr = Rotation.from_quat(q[:, [1, 2, 3, 0]].astype(np.float64)).as_euler("ZYX", degrees=True)
     np.testing.assert_allclose(tab[:, 5], ypr[:, 2], atol=2e-3)
@@ -202,7 +211,7 @@ def test_length_buckets():
 
 def test_evaluate_cli_matches_direct_metric(fixture_run, tmp_path, capsys):
     """Two recordings padded into one batch: each metric equals the filter run alone on it."""
-    from acs_jax.filter import FilterParams, run, to_inputs
+    from acs_jax.filter import FilterConfig, FilterParams, run, to_inputs
     from acs_jax.metrics import broad_rmse
 
     rec, q = fixture_run
@@ -210,12 +219,12 @@ def test_evaluate_cli_matches_direct_metric(fixture_run, tmp_path, capsys):
     ps = tmp_path / "short.csv"
     save_csv(short, ps)
     js = tmp_path / "ev.json"
-    assert _run(["evaluate", FIX, ps, "--json", js]) == 0
+    assert _run(["evaluate", FIX, ps, "--json", js, "--backend", "jax"]) == 0
     out = capsys.readouterr().out
     assert "broad_02_excerpt" in out and "short" in out and "mean (2)" in out
     doc = json.loads(js.read_text())
     p = FilterParams.default()
-    q_short = np.asarray(run(p, to_inputs(short)).q)
+    q_short = np.asarray(run(p, FilterConfig(), to_inputs(short)).q)
     for r, (rr, qq) in zip(doc["recordings"], ((rec, q), (short, q_short))):
         ref = broad_rmse(qq, rr.quat_ref, rr.eval_mask)
         for k in ("total", "heading", "inclination"):
@@ -242,3 +251,22 @@ def test_evaluate_without_reference_errors(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "no reference orientation" in err and "fusion_sensor_data_excerpt.csv" in err
     assert not js.exists()
+
+
+def test_csv_rows_round_trip():
+    """The block writer's text reads back as the same float32 (angles, quaternions) and the
+    same float64 (t), against Python's own float parsing."""
+    rng = np.random.default_rng(3)
+    n = 3000
+    t = np.concatenate([np.arange(n // 2) / 286.0, 1000.0 + np.cumsum(rng.uniform(1e-3, 1e-2, n - n // 2))])
+    q = rng.standard_normal((n, 4)).astype(np.float32)
+    q[::7, 1] *= np.float32(1e-6)  # small components keep their 9 significant digits
+    a = rng.uniform(-180, 180, (n, 3)).astype(np.float32)
+    rows = np.concatenate([t[:, None], q.astype(np.float64), a.astype(np.float64)], axis=1)
+    text = est_mod._format_rows(rows[:1500]) + est_mod._format_rows(rows[1500:])
+    back = np.array([[float(v) for v in line.split(",")] for line in text.splitlines()])
+    np.testing.assert_array_equal(back[:, 0], t)
+    np.testing.assert_array_equal(back[:, 1:5].astype(np.float32), q)
+    np.testing.assert_array_equal(back[:, 5:].astype(np.float32), a)
+    assert text.splitlines()[1].startswith("0.00349650349650")  # t = 1/286 s: 17 digits where needed
+    assert "%.15g" % 0.25 in est_mod._format_rows(np.array([[0.25] + [0.5] * 7]))  # short where they read back

@@ -6,9 +6,16 @@ Output CSV (one row per input sample, header exactly)::
 
 ``t`` the input's time stamps (s); ``q`` body→earth in the chosen frame (ENU by default,
 comparable with BROAD's ``opt_quat``; NED as ``q_ned = q_(ENU→NED) ⊗ q_enu``); roll, pitch,
-yaw the z-y'-x'' angles of that frame (:func:`acs_jax.rotation.quat_to_rpy`), in degrees.
+yaw the z-y'-x'' angles of that frame (:func:`acs_jax.io.quat_np.to_rpy`), in degrees.
+Numbers are written with ``%.9g`` (9 significant digits: every float32 result reads back
+exactly), ``t`` with ``%.15g`` where that reads back as the same float64, else ``%.17g``.
 An output ending in ``.mcap`` is written by :mod:`acs_jax.io.mcap_io` instead. Outputs
 are written atomically: on any error no (partial) file is left.
+
+The filter runs through the fast single-lane path (:mod:`acs_jax.api`): ``--backend c``
+the compiled C filter (a warm run with the same files does not import JAX), ``jax``
+:func:`acs_jax.filter.run` in fixed chunks with JAX's persistent compilation cache,
+``auto`` (default) C when a compiler is found.
 """
 
 from __future__ import annotations
@@ -18,11 +25,27 @@ from pathlib import Path
 import numpy as np
 
 from acs_jax.cli.common import (add_gap_option, add_input_options, check_max_gap, gap_segments, input_files,
-                                 load_calib, load_input, load_params, note, refuse_output_over_input)
+                                 load_calib, load_input, note, refuse_output_over_input)
 from acs_jax.cli.main import CLIError
 
 HEADER = "t,qw,qx,qy,qz,roll_deg,pitch_deg,yaw_deg"
-CHUNKED_ABOVE = 1 << 20  # samples; longer recordings run chunk by chunk (bounded memory)
+BACKENDS = ("auto", "c", "jax")
+
+
+def add_backend_option(p) -> None:
+    p.add_argument("--backend", choices=BACKENDS, default="auto",
+                   help="filter implementation: c (the exported C filter, compiled once and cached), jax "
+                        "(acs_jax.filter.run, compiled once per chunk size and cached), auto: c when a C compiler "
+                        "is found, else jax (default auto)")
+
+
+def filter_source(args):
+    """The :class:`acs_jax.api.FilterSource` of ``--params`` / ``--calib`` (files read lazily:
+    a warm C run needs only their bytes)."""
+    from acs_jax.api import FilterSource
+
+    calib = load_calib(args.calib) if getattr(args, "calib", None) else None
+    return FilterSource(getattr(args, "params", None), None, calib)
 
 
 def register(subparsers) -> None:
@@ -40,63 +63,89 @@ def register(subparsers) -> None:
                         "NED: yaw clockwise from north); default enu")
     p.add_argument("--out", metavar="OUT", required=True,
                    help="output file: .csv (header above) or .mcap (the input log plus an attitude topic)")
+    add_backend_option(p)
     p.set_defaults(func=main)
 
 
-def estimate_quat(rec, params, calib=None, use_mag: bool = True) -> np.ndarray:
-    """Body→ENU quaternions (N, 4) of the filter over ``rec`` (:func:`acs_jax.filter.run`;
-    :func:`acs_jax.filter.run_chunked` above ``CHUNKED_ABOVE`` samples)."""
-    from acs_jax.filter import run, run_chunked, to_inputs
+def estimate_quat(rec, src, calib=None, use_mag: bool = True, backend: str = "auto", info: dict | None = None):
+    """Body→ENU quaternions (N, 4, float32) of the filter over ``rec`` (:func:`acs_jax.api.filter_quaternions`).
 
-    x = to_inputs(rec, dtype=params.dtype)
-    if rec.n > CHUNKED_ABOVE:
-        return np.asarray(run_chunked(params, x, calib, use_mag=use_mag))
-    # jax.jit caches per calling form (keywords, explicit defaults): use the plainest one that
-    # says what is meant, so a caller's own run(params, inputs) shares the compiled filter
-    if calib is None:
-        out = run(params, x) if use_mag else run(params, x, use_mag=False)
-    else:
-        out = run(params, x, calib, use_mag=use_mag)
-    return np.asarray(out.q)
+    ``src``: an :class:`acs_jax.api.FilterSource`, or a ``FilterParams`` (then ``calib``
+    applies). ``info`` (a dict) receives ``used_mag`` and ``backend``."""
+    from acs_jax.api import FilterSource, SourceError, filter_quaternions
 
-
-def _attitude(q_enu, ned: bool):
-    import jax.numpy as jnp
-
-    from acs_jax.rotation import enu_to_ned, quat_to_rpy
-
-    q = enu_to_ned(q_enu) if ned else q_enu
-    return q, jnp.rad2deg(quat_to_rpy(q))
+    if not isinstance(src, FilterSource):
+        src = FilterSource(src, None, calib)
+    try:
+        q, used, b = filter_quaternions(src, rec.gyr, rec.acc, rec.mag, rec.temp, rec.dt, use_mag=use_mag,
+                                        backend=backend, notes=note)
+    except SourceError as e:
+        raise CLIError(f"--{e.option} {e.path}: {e.reason}") from None
+    if info is not None:
+        info.update(used_mag=used, backend=b)
+    return q
 
 
-_attitude_jit = None
+class AttitudeTable:
+    """Rows ``t, qw, qx, qy, qz, roll_deg, pitch_deg, yaw_deg`` in ``frame``, computed block by
+    block when sliced (``table[a:b]`` → (k, 8) float64), so a long recording never holds the
+    whole table; ``np.asarray(table)`` gives all of it."""
+
+    def __init__(self, t, q_enu, frame: str = "enu"):
+        self.t, self.q, self.frame = np.asarray(t, np.float64), np.asarray(q_enu), frame
+        if self.q.shape != (self.t.shape[0], 4):
+            raise ValueError(f"attitude table: {self.q.shape[0]} quaternions for {self.t.shape[0]} time stamps")
+
+    @property
+    def shape(self):
+        return (self.t.shape[0], 8)
+
+    def __len__(self):
+        return self.t.shape[0]
+
+    def __getitem__(self, s: slice) -> np.ndarray:
+        from acs_jax.api import attitude_in_frame
+
+        q, rpy = attitude_in_frame(self.q[s], self.frame)
+        return np.concatenate([self.t[s][:, None], q.astype(np.float64), np.rad2deg(rpy.astype(np.float64))], axis=1)
+
+    def __array__(self, dtype=None, copy=None):
+        a = self[:]
+        return a if dtype is None else a.astype(dtype)
 
 
-def attitude_table(t, q_enu, frame: str = "enu") -> np.ndarray:
+def attitude_table(t, q_enu, frame: str = "enu") -> AttitudeTable:
     """Rows ``t, qw, qx, qy, qz, roll_deg, pitch_deg, yaw_deg`` (N, 8) in ``frame``
-    (:func:`acs_jax.rotation.enu_to_ned`, :func:`acs_jax.rotation.quat_to_rpy`)."""
-    global _attitude_jit
-    import jax
+    (:func:`acs_jax.io.quat_np.enu_to_ned`, :func:`acs_jax.io.quat_np.to_rpy`), as an
+    :class:`AttitudeTable` (sliced block by block by the writer)."""
+    return AttitudeTable(t, q_enu, frame)
 
-    if _attitude_jit is None:  # one compiled kernel instead of ~40 eagerly compiled ops
-        _attitude_jit = jax.jit(_attitude, static_argnums=1)
-    q, rpy = _attitude_jit(np.asarray(q_enu), frame == "ned")
-    return np.concatenate([np.asarray(t, np.float64)[:, None], np.asarray(q, np.float64),
-                           np.asarray(rpy, np.float64)], axis=1)
+
+def _t_format(t: np.ndarray) -> str:
+    """``%.15g`` if it reads back as the same float64 for the whole block, else ``%.17g``."""
+    s = ("%.15g," * t.shape[0]) % tuple(t.tolist())
+    back = np.fromstring(s, dtype=np.float64, sep=",")
+    return "%.15g" if back.shape == t.shape and np.array_equal(back, t) else "%.17g"
 
 
 def _format_rows(rows: np.ndarray) -> str:
-    return "".join(",".join(repr(float(v)) for v in r) + "\n" for r in rows)
+    """CSV text of (k, 8) rows: one C-level ``%`` over the block (about 4x faster than ``repr``
+    per value); quaternion and angles ``%.9g`` (float32 round trip), ``t`` see :func:`_t_format`."""
+    k = rows.shape[0]
+    if k == 0:
+        return ""
+    fmt = _t_format(rows[:, 0]) + ",%.9g" * (rows.shape[1] - 1) + "\n"
+    return (fmt * k) % tuple(rows.ravel().tolist())
 
 
-def write_attitude_csv(path, table: np.ndarray, block: int = 8192) -> None:
-    """Write the table atomically (full precision: Python's shortest round-trip repr)."""
+def write_attitude_csv(path, table, block: int = 16384) -> None:
+    """Write the table (an (N, 8) array or an :class:`AttitudeTable`) atomically, block by block."""
     from acs_jax.atomic import atomic_write
 
     with atomic_write(path) as f:
         f.write(HEADER + "\n")
         for s in range(0, table.shape[0], block):
-            f.write(_format_rows(table[s:s + block]))
+            f.write(_format_rows(np.asarray(table[s:s + block], np.float64)))
 
 
 def main(args) -> int:
@@ -112,15 +161,16 @@ def main(args) -> int:
 
         mcap_io = mcap_module(f"--out {out}")
     check_max_gap(args)
-    params = load_params(args.params)
-    calib = load_calib(args.calib)
+    src = filter_source(args)
     rec = load_input(args.input, args)
     use_mag = not args.no_mag
     if use_mag and not rec.has_mag:
         note(f"{rec.source or rec.name}: no magnetometer; running 6-axis (roll/pitch absolute, yaw from the gyro)")
         use_mag = False
     pieces = gap_segments(rec, args)  # [rec], or the pieces between time-stamp gaps (--on-gap split)
-    q = np.concatenate([estimate_quat(r, params, calib, use_mag) for r in pieces])
+    info: dict = {}
+    q = np.concatenate([estimate_quat(r, src, None, use_mag, args.backend, info) for r in pieces])
+    use_mag = info.get("used_mag", use_mag)
     if not np.all(np.isfinite(q)):
         raise CLIError(f"{rec.source or rec.name}: the filter produced non-finite attitudes (check --params/--calib)")
     if mcap_io is not None:

@@ -6,11 +6,15 @@ For every recording: the filter's body→ENU attitude, then the error quaternion
 mask (:func:`acs_jax.metrics.broad_rmse`); then the mean over recordings. 6-axis runs
 (``--no-mag`` or no magnetometer) are judged on inclination.
 
-Speed: recordings are padded (invalid samples leave the filter state untouched) to a few
-common lengths and filtered ``--batch`` at a time with :func:`acs_jax.filter.run_batch`,
-so one shape is compiled per length bucket. The buckets minimise
-``compiles · C + Σ padded samples`` with ``C`` = :data:`COMPILE_COST_SAMPLES` (on a 2-core
-CPU one compile costs about as long as filtering that many samples).
+Speed: ``--backend c`` (the default where a C compiler is found) filters each recording
+with the compiled C filter (:func:`acs_jax.api.filter_quaternions`; a warm run imports no
+JAX) and scores it with the NumPy metric :func:`acs_jax.api.broad_rmse_np`. With
+``--backend jax`` recordings are padded (invalid samples leave the filter state untouched)
+to a few common lengths and filtered ``--batch`` at a time with
+:func:`acs_jax.filter.run_batch`, so one shape is compiled per length bucket (and kept in
+JAX's persistent compilation cache). The buckets minimise ``compiles · C + Σ padded
+samples`` with ``C`` = :data:`COMPILE_COST_SAMPLES` (on a 2-core CPU one compile costs
+about as long as filtering that many samples).
 """
 
 from __future__ import annotations
@@ -21,8 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
-from acs_jax.cli.common import (add_input_options, check_max_gap, gap_segments, input_files, load_calib,
-                                 load_input, load_params, note, refuse_output_over_input)
+from acs_jax.cli.common import (add_input_options, check_max_gap, gap_segments, input_files, load_input, note,
+                                 refuse_output_over_input)
+from acs_jax.cli.estimate import add_backend_option, filter_source
 from acs_jax.cli.main import CLIError
 from acs_jax.recording import RecordingError
 
@@ -44,6 +49,7 @@ def register(subparsers) -> None:
     p.add_argument("--batch", type=int, default=8, metavar="N",
                    help="recordings filtered together (vmap); larger is faster per recording, uses more memory; default 8")
     p.add_argument("--json", metavar="OUT", default=None, help="also write the results as JSON (atomically)")
+    add_backend_option(p)
     p.set_defaults(func=main)
 
 
@@ -115,39 +121,63 @@ def length_buckets(lengths, compile_cost: int = COMPILE_COST_SAMPLES) -> list[in
     return pad.tolist()
 
 
-def evaluate_recordings(recs, params, calib=None, use_mag: bool = True, batch: int = 8, progress=None) -> list[dict]:
-    """BROAD metric of each recording (dicts with name, n, mode, total, heading, inclination)."""
+def _result(r, q, mode_mag: bool) -> dict:
+    from acs_jax.api import broad_rmse_np
+
+    m = broad_rmse_np(q, r.quat_ref, r.mask())
+    return {"name": r.name, "source": r.source, "n": r.n, "n_eval": int(np.sum(evaluated(r))),
+            "mode": "9D" if mode_mag else "6D", **m}
+
+
+def evaluate_recordings(recs, src, calib=None, use_mag: bool = True, batch: int = 8, progress=None,
+                        backend: str = "auto") -> list[dict]:
+    """BROAD metric of each recording (dicts with name, n, mode, total, heading, inclination).
+
+    ``src``: an :class:`acs_jax.api.FilterSource` (or a ``FilterParams``, then ``calib``
+    applies). ``backend`` ``c``: one recording at a time through the C filter; ``jax``:
+    padded batches (:func:`acs_jax.filter.run_batch`)."""
+    from acs_jax.api import FilterSource, SourceError, choose_backend, filter_quaternions
+
+    if not isinstance(src, FilterSource):
+        src = FilterSource(src, None, calib)
+    results: list[dict | None] = [None] * len(recs)
+    try:
+        if choose_backend(backend) == "c":
+            for k, r in enumerate(recs):
+                q, used, b = filter_quaternions(src, r.gyr, r.acc, r.mag, r.temp, r.dt, use_mag=use_mag,
+                                                backend=backend, notes=note)
+                results[k] = _result(r, q, used)
+                if progress is not None:
+                    progress.update(1)
+            return results
+        params, cfg, calib = src.load()
+    except SourceError as e:
+        raise CLIError(f"--{e.option} {e.path}: {e.reason}") from None
     import jax
     import jax.numpy as jnp
 
-    from acs_jax.filter import run_batch, stack_inputs
-    from acs_jax.metrics import broad_rmse
+    from acs_jax.api import enable_jax_cache
+    from acs_jax.filter import Quaternions, run_batch, stack_inputs
 
-    results: list[dict | None] = [None] * len(recs)
+    enable_jax_cache()
     pads = length_buckets([r.n for r in recs])
     for L in sorted(set(pads)):
         idx = [k for k, p in enumerate(pads) if p == L]
         for mode_mag in (True, False):
             sel = [k for k in idx if (use_mag and recs[k].has_mag) == mode_mag]
+            c = cfg.replace(use_mag=bool(cfg.use_mag and mode_mag))
             for s in range(0, len(sel), batch):
                 part = sel[s:s + batch]
                 group = [recs[k] for k in part]
                 nb = min(batch, len(sel))  # fixed batch size per bucket: one compile
-                x = stack_inputs(group, dtype=params.dtype, length=L)
+                x = stack_inputs(group, dtype=c.jnp_dtype, length=L)
                 if len(group) < nb:  # pad the batch with invalid copies
                     extra = nb - len(group)
                     x = jax.tree.map(lambda a: jnp.concatenate([a, jnp.repeat(a[-1:], extra, axis=0)]), x)
                     x = type(x)(x.gyr, x.acc, x.mag, x.temp, x.dt, x.valid.at[len(group):].set(False))
-                if calib is None:  # plainest calling form: jax.jit caches per form
-                    o = run_batch(params, x) if mode_mag else run_batch(params, x, use_mag=False)
-                else:
-                    o = run_batch(params, x, calib, use_mag=mode_mag)
-                q = np.asarray(o.q)
+                q = np.asarray(run_batch(params, c, x, calib, reducer=Quaternions()))
                 for j, k in enumerate(part):
-                    r = recs[k]
-                    m = broad_rmse(q[j, :r.n], r.quat_ref, r.mask())
-                    results[k] = {"name": r.name, "source": r.source, "n": r.n, "n_eval": int(np.sum(evaluated(r))),
-                                  "mode": "9D" if mode_mag else "6D", **m}
+                    results[k] = _result(recs[k], q[j, :recs[k].n], c.use_mag)
                 if progress is not None:
                     progress.update(len(part))
     return results
@@ -175,8 +205,7 @@ def main(args) -> int:
         if Path(args.json).is_dir():
             raise CLIError(f"--json {args.json}: is a directory; name a file (e.g. {Path(args.json) / 'results.json'})")
         refuse_output_over_input(args.json, input_files(args), "--json")
-    params = load_params(args.params)
-    calib = load_calib(args.calib)
+    src = filter_source(args)
     check_max_gap(args)
     paths = expand_inputs(args.inputs, with_origin=True)
     recs = []
@@ -198,7 +227,7 @@ def main(args) -> int:
     if use_mag and no_mag:
         note(f"no magnetometer in {', '.join(no_mag)}: those run 6-axis (judge them on inclination)")
     with tqdm(total=len(recs), desc="filtering", unit="rec", file=sys.stderr) as bar:
-        results = evaluate_recordings(recs, params, calib, use_mag, args.batch, bar)
+        results = evaluate_recordings(recs, src, None, use_mag, args.batch, bar, backend=args.backend)
     mean = {k: float(np.mean([r[k] for r in results])) for k in _METRICS}
     print(format_table(results, mean))
     if args.json:

@@ -1,0 +1,496 @@
+"""The Python API for one recording, and the fast single-lane path under the command line.
+
+:func:`estimate` filters NumPy arrays and returns NumPy attitudes, the way
+``vqf.offlineVQF`` does::
+
+    import acs_jax
+    res = acs_jax.estimate(gyr, acc, mag, rate_hz=286.0)   # rad/s, m/s², µT; (N, 3) each
+    res.quat      # (N, 4) w, x, y, z body→ENU
+    res.rpy_deg   # (N, 3) roll, pitch, yaw (z-y'-x'') in degrees
+
+Two backends compute the same filter (equal within float32 rounding, tests/test_api.py):
+
+``c``
+    the exported C filter (``firmware_export/``) through the host binding
+    (:func:`acs_jax.export.host.host_filter`). The first run for a parameter set exports
+    the header (JAX computes its constants) and compiles the library; the library's path
+    is then kept in an index under :func:`cache_root` keyed by the parameter file's bytes
+    (and calibration, settings, the C and header-generating sources), so a later run with
+    the same files loads the library with ``ctypes`` and never imports JAX.
+``jax``
+    :func:`acs_jax.filter.run` with the :class:`~acs_jax.filter.Quaternions` reducer, in
+    fixed chunks of :data:`JAX_CHUNK` samples (the last padded with invalid samples), so
+    one compiled kernel serves every length; the compiled kernel is kept in JAX's
+    persistent compilation cache (``<cache_root>/jax``) for the next process.
+``auto``
+    ``c`` when a C compiler is on ``PATH`` (``$CC``, else ``gcc``), else ``jax``.
+
+Memory is bounded: inputs go to the filter block by block as float32, and only the
+quaternions come back (no per-sample diagnostics).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import json
+import os
+import shutil
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["estimate", "Estimate", "FilterSource", "SourceError", "filter_quaternions", "cache_root",
+           "enable_jax_cache", "have_compiler", "choose_backend", "BACKENDS", "JAX_CHUNK"]
+
+BACKENDS = ("auto", "c", "jax")
+JAX_CHUNK = 8192  # samples per compiled JAX chunk (one compile serves every length)
+C_BLOCK = 1 << 16  # samples converted to float32 and handed to the C at a time
+_INDEX_VERSION = b"acs_jax fast path v1"
+_PKG = Path(__file__).resolve().parent
+
+
+def cache_root() -> Path:
+    """``$ACS_JAX_CACHE`` or ``~/.cache/acs_jax``: the C library index (``fast/``) and
+    JAX's compilation cache (``jax/``)."""
+    root = os.environ.get("ACS_JAX_CACHE")
+    return Path(root) if root else Path.home() / ".cache" / "acs_jax"
+
+
+_jax_cache_on = False
+
+
+def enable_jax_cache() -> None:
+    """Point JAX's persistent compilation cache at ``<cache_root>/jax`` (every compile kept)."""
+    global _jax_cache_on
+    if _jax_cache_on:
+        return
+    import jax
+
+    d = cache_root() / "jax"
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return  # an unwritable home: run without the cache
+    jax.config.update("jax_compilation_cache_dir", str(d))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    _jax_cache_on = True
+
+
+def have_compiler() -> bool:
+    """Whether the host C compiler the binding uses (``$CC``, default ``gcc``) is on PATH."""
+    return shutil.which(os.environ.get("CC", "gcc")) is not None
+
+
+def choose_backend(backend: str = "auto") -> str:
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    if backend == "auto":
+        return "c" if have_compiler() else "jax"
+    return backend
+
+
+class SourceError(ValueError):
+    """A parameter or calibration file could not be read: ``option`` (``params`` /
+    ``calib``), ``path`` and the one-line ``reason``."""
+
+    def __init__(self, option: str, path, reason: str):
+        super().__init__(f"{path}: {reason}" if str(path) not in reason else reason)
+        self.option, self.path, self.reason = option, path, reason
+
+
+def _firmware_src() -> Path:
+    wheel = _PKG / "_firmware"
+    return wheel if wheel.is_dir() else _PKG.parent / "firmware_export"
+
+
+def _code_fingerprint() -> bytes:
+    """SHA-256 over the sources that decide the exported header and library: the C, the
+    binding, and the Python that reads parameter files and computes the constants."""
+    h = hashlib.sha256(_INDEX_VERSION)
+    fw = _firmware_src()
+    files = sorted(p for p in fw.glob("*.[ch]") if p.name != "acs_params.h")
+    files += sorted((fw / "host").glob("*.c"))
+    files += [_PKG / n for n in ("config.py", "params.py", "filter/params.py", "filter/config.py", "filter/ops.py",
+                                 "calibration/model.py", "calibration/io.py")]
+    files += sorted((_PKG / "export").glob("*.py"))
+    for p in files:
+        h.update(p.name.encode() + b"\0")
+        try:
+            h.update(p.read_bytes())
+        except OSError:
+            h.update(b"(missing)")
+    h.update(os.environ.get("CC", "gcc").encode())
+    return h.digest()
+
+
+def _tree_bytes(obj) -> bytes:
+    import jax
+
+    return b"".join(np.ascontiguousarray(np.asarray(leaf)).tobytes() + str(np.asarray(leaf).dtype).encode()
+                    for leaf in jax.tree.leaves(obj))
+
+
+class FilterSource:
+    """What the filter runs with: parameters (None = defaults, a TOML path, or a
+    :class:`~acs_jax.filter.FilterParams`), an optional :class:`~acs_jax.filter.FilterConfig`
+    (None: the file's ``[config]``, else the defaults) and a calibration (None, a TOML path
+    with ``[calibration]``, or a :class:`~acs_jax.calibration.model.Calibration`).
+
+    Files are read (and JAX imported) only when a backend needs the objects: a warm C run
+    needs only the bytes of the files."""
+
+    def __init__(self, params=None, config=None, calib=None):
+        self.params_spec, self.config_spec, self.calib_spec = params, config, calib
+        self._loaded = None
+        self._calib = None
+
+    @staticmethod
+    def _is_path(x) -> bool:
+        return isinstance(x, (str, os.PathLike))
+
+    def load(self):
+        """``(FilterParams, FilterConfig, calibration or None)`` (imports JAX)."""
+        if self._loaded is None:
+            from acs_jax.filter.config import FilterConfig
+
+            p, cfg = self.params_spec, self.config_spec
+            if p is None:
+                from acs_jax.config import load_filter
+
+                params, file_cfg = load_filter(None)
+            elif self._is_path(p):
+                from acs_jax.config import load_filter
+
+                try:
+                    params, file_cfg = load_filter(p)
+                except FileNotFoundError:
+                    raise SourceError("params", p, "no such file") from None
+                except (ValueError, KeyError, TypeError) as e:
+                    raise SourceError("params", p, str(e.args[0] if e.args else e)) from None
+            else:
+                params, file_cfg = p, FilterConfig()
+            cfg = file_cfg if cfg is None else cfg
+            calib = self.calib_spec
+            if self._is_path(calib):
+                from acs_jax.calibration.io import load_calibration
+
+                try:
+                    calib = load_calibration(calib)
+                except FileNotFoundError:
+                    raise SourceError("calib", self.calib_spec, "no such file") from None
+                except (ValueError, KeyError, TypeError) as e:
+                    raise SourceError("calib", self.calib_spec, str(e.args[0] if e.args else e)) from None
+            self._loaded = (params, cfg, calib)
+        return self._loaded
+
+    def c_key(self, use_mag: bool) -> str | None:
+        """Index key of the C library for these sources (None when it cannot be known
+        without loading, i.e. in-memory parameter objects: then the cold path runs)."""
+        h = hashlib.sha256(_code_fingerprint())
+        for name, spec in (("params", self.params_spec), ("calib", self.calib_spec)):
+            h.update(name.encode() + b"\0")
+            if spec is None:
+                h.update(b"(none)")
+            elif self._is_path(spec):
+                try:
+                    h.update(Path(spec).read_bytes())
+                except OSError:
+                    return None  # let the loader report it
+            else:
+                h.update(_tree_bytes(spec))
+        cfg = self.config_spec
+        h.update(b"config\0" + (b"(file)" if cfg is None else repr(sorted(vars(cfg).items())).encode()))
+        h.update(b"use_mag\0" + (b"1" if use_mag else b"0"))
+        return h.hexdigest()[:32]
+
+
+# ----------------------------------------------------------------------------- C backend
+_F = ctypes.POINTER(ctypes.c_float)
+
+
+class _CLib:
+    """The compiled filter loaded from its cached path: ``acs_init(state, NULL)`` takes the
+    settings the library was exported with (``ACS_DEFAULT_*``), so no struct layout is
+    needed here and nothing of JAX is imported."""
+
+    def __init__(self, lib_path):
+        L = ctypes.CDLL(str(lib_path))
+        L.acs_state_sizeof.restype = ctypes.c_ulong
+        L.acs_init.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+        L.acs_run.argtypes = [ctypes.c_void_p, ctypes.c_ulong, _F, _F, _F, _F, _F, _F, _F]
+        self.lib = L
+        self._state = ctypes.create_string_buffer(int(L.acs_state_sizeof()))
+        L.acs_init(self._state, None)
+
+    def run(self, gyr, acc, mag, temp, dt):
+        n = gyr.shape[0]
+        q = np.empty((n, 4), np.float32)
+
+        def ptr(a):
+            return None if a is None else a.ctypes.data_as(_F)
+
+        self.lib.acs_run(self._state, n, ptr(gyr), ptr(acc), ptr(mag), ptr(temp), ptr(dt), ptr(q), None)
+        return q, None
+
+
+def _index_path(key: str) -> Path:
+    return cache_root() / "fast" / f"{key}.json"
+
+
+def _c_filter(src: FilterSource, use_mag: bool):
+    """``(runner with .run(g, a, m, temp, dt) -> (q, rpy), effective use_mag)``."""
+    key = src.c_key(use_mag)
+    if key is not None:
+        try:
+            entry = json.loads(_index_path(key).read_text())
+            if Path(entry["lib"]).is_file():
+                return _CLib(entry["lib"]), bool(entry["use_mag"])
+        except (OSError, ValueError, KeyError, TypeError):
+            pass
+    import inspect
+
+    from acs_jax.export.host import host_filter
+
+    params, cfg, calib = src.load()
+    cfg = cfg.replace(use_mag=bool(cfg.use_mag and use_mag))
+    kw = {"config": cfg} if "config" in inspect.signature(host_filter).parameters else {"use_mag": cfg.use_mag}
+    f = host_filter(params, calib, **kw)
+    if key is not None:
+        lib = getattr(f.lib, "_name", None)
+        if lib and Path(lib).is_file():
+            p = _index_path(key)
+            try:
+                p.parent.mkdir(parents=True, exist_ok=True)
+                tmp = p.with_suffix(f".{os.getpid()}.tmp")
+                tmp.write_text(json.dumps({"lib": str(lib), "use_mag": cfg.use_mag,
+                                           "correct_every": cfg.correct_every}))
+                os.replace(tmp, p)
+            except OSError:
+                pass  # no index: the next run exports again
+    return f, cfg.use_mag
+
+
+def _blocks_f32(n: int, block: int):
+    for s in range(0, n, block):
+        yield s, min(n, s + block)
+
+
+def _f32(a, s, e):
+    return None if a is None else np.ascontiguousarray(a[s:e], dtype=np.float32)
+
+
+def _run_c(src, gyr, acc, mag, temp, dt, use_mag):
+    runner, used = _c_filter(src, use_mag)
+    n = gyr.shape[0]
+    q = np.empty((n, 4), np.float32)
+    for s, e in _blocks_f32(n, C_BLOCK):
+        qb, _ = runner.run(_f32(gyr, s, e), _f32(acc, s, e), _f32(mag, s, e) if used else None, _f32(temp, s, e),
+                           _f32(dt, s, e))
+        q[s:e] = qb
+    return q, used
+
+
+# ----------------------------------------------------------------------------- JAX backend
+def _run_jax(src, gyr, acc, mag, temp, dt, use_mag, chunk: int = JAX_CHUNK):
+    enable_jax_cache()
+    from acs_jax.filter import Inputs, Quaternions, run
+
+    params, cfg, calib = src.load()
+    cfg = cfg.replace(use_mag=bool(cfg.use_mag and use_mag))
+    dtype = np.float32 if cfg.dtype == "float32" else np.float64
+    n = gyr.shape[0]
+    q = np.empty((n, 4), np.float32 if dtype == np.float32 else np.float64)
+    state = None
+    for s in range(0, n, chunk):
+        e = min(n, s + chunk)
+        k = e - s
+
+        def col(a, width, fill):
+            out = np.full((chunk, width) if width else (chunk,), fill, dtype)
+            if a is not None:
+                out[:k] = a[s:e]
+            return out
+
+        d = col(dt, 0, dt[e - 1])
+        valid = np.zeros(chunk, bool)
+        valid[:k] = True
+        x = Inputs(gyr=col(gyr, 3, 0.0), acc=col(acc, 3, 0.0), mag=col(mag if cfg.use_mag else None, 3, 0.0),
+                   temp=col(temp, 0, 25.0), dt=d, valid=valid)
+        state, qc = run(params, cfg, x, calib, reducer=Quaternions(), chunk=chunk, state=state, return_state=True)
+        q[s:e] = np.asarray(qc)[:k]
+    return q, cfg.use_mag
+
+
+def filter_quaternions(src: FilterSource, gyr, acc, mag=None, temp=None, dt=None, *, use_mag: bool = True,
+                       backend: str = "auto", notes=None) -> tuple[np.ndarray, bool, str]:
+    """Body→ENU quaternions (N, 4) of the filter over arrays in SI units (``dt`` (N,) the
+    step before each sample, the first repeating the second); returns ``(q, used_mag, backend)``.
+    ``use_mag`` False (or ``mag`` None) runs 6-axis; a ``[config] use_mag = false`` does too."""
+    b = choose_backend(backend)
+    use_mag = bool(use_mag and mag is not None)
+    if b == "c":
+        try:
+            q, used = _run_c(src, gyr, acc, mag, temp, dt, use_mag)
+            return q, used, "c"
+        except Exception as e:  # noqa: BLE001 - a broken compiler under "auto": fall back to JAX
+            from acs_jax.export.host import FirmwareBuildError
+
+            if backend != "auto" or not isinstance(e, (FirmwareBuildError, OSError)):
+                raise
+            if notes is not None:
+                notes(f"warning: C backend unavailable ({str(e).splitlines()[0]}); using JAX")
+    q, used = _run_jax(src, gyr, acc, mag, temp, dt, use_mag)
+    return q, used, "jax"
+
+
+# ----------------------------------------------------------------------------- public API
+@dataclass(frozen=True)
+class Estimate:
+    """Result of :func:`estimate`: ``quat`` (N, 4) w, x, y, z body→earth in ``frame``;
+    ``rpy`` (N, 3) roll, pitch, yaw (z-y'-x'') in rad, ``rpy_deg`` in degrees; ``t`` (N,)
+    the time stamps used; ``used_mag`` whether the magnetometer was used (9-axis);
+    ``backend`` the one that ran. Also readable as a dict (``res["quat"]``)."""
+
+    quat: np.ndarray
+    rpy: np.ndarray
+    t: np.ndarray
+    frame: str
+    used_mag: bool
+    backend: str
+
+    @property
+    def rpy_deg(self) -> np.ndarray:
+        return np.rad2deg(self.rpy)
+
+    def __getitem__(self, key: str):
+        if key not in ("quat", "rpy", "rpy_deg", "t", "frame", "used_mag", "backend"):
+            raise KeyError(key)
+        return getattr(self, key)
+
+    def keys(self):
+        return ("quat", "rpy", "rpy_deg", "t", "frame", "used_mag", "backend")
+
+
+_S = 0.7071067811865476  # q_(ENU→NED) = (0, 1/√2, 1/√2, 0) (acs_jax.rotation.Q_ENU_TO_NED)
+
+
+def _enu_to_ned(q: np.ndarray) -> np.ndarray:
+    """``q_(ENU→NED) ⊗ q`` (float64; NumPy only, so the C path never imports JAX)."""
+    w, x, y, z = np.moveaxis(q, -1, 0)
+    return np.stack([-_S * (x + y), _S * (w + z), _S * (w - z), _S * (y - x)], axis=-1)
+
+
+def _to_rpy(q: np.ndarray) -> np.ndarray:
+    """Roll, pitch, yaw (rad) of ``R = Rz(ψ) Ry(θ) Rx(φ)``, as :func:`acs_jax.io.quat_np.to_rpy`."""
+    w, x, y, z = np.moveaxis(q, -1, 0)
+    r00 = 1 - 2 * (y * y + z * z)
+    r10 = 2 * (x * y + w * z)
+    r20 = 2 * (x * z - w * y)
+    r21 = 2 * (y * z + w * x)
+    r22 = 1 - 2 * (x * x + y * y)
+    return np.stack([np.arctan2(r21, r22), np.arctan2(-r20, np.hypot(r00, r10)), np.arctan2(r10, r00)], axis=-1)
+
+
+def attitude_in_frame(q_enu: np.ndarray, frame: str = "enu") -> tuple[np.ndarray, np.ndarray]:
+    """``(q, rpy)`` in ``frame`` (``enu``/``ned``) of body→ENU quaternions: float64 maths,
+    results in the dtype of ``q_enu``."""
+    if frame not in ("enu", "ned"):
+        raise ValueError(f"frame must be 'enu' or 'ned', got {frame!r}")
+    q = np.asarray(q_enu, np.float64)
+    if frame == "ned":
+        q = _enu_to_ned(q)
+    dt = np.asarray(q_enu).dtype
+    return q.astype(dt), _to_rpy(q).astype(dt)
+
+
+def _as_array(name: str, a, n: int | None, width: int | None):
+    try:
+        arr = np.asarray(a, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: not an array of numbers") from None
+    want = (n if n is not None else arr.shape[0] if arr.ndim else 0,) + ((width,) if width else ())
+    if arr.shape != want:
+        raise ValueError(f"{name}: shape {arr.shape}, expected {want} ({'N, ' + str(width) if width else 'N'})")
+    return arr
+
+
+def estimate(gyr, acc, mag=None, *, rate_hz: float | None = None, t=None, params=None, frame: str = "enu",
+             config=None, calib=None, backend: str = "auto", temp=None) -> Estimate:
+    """Attitude of one recording from NumPy arrays, in SI units.
+
+    ``gyr`` (N, 3) rad/s, ``acc`` (N, 3) m/s², ``mag`` (N, 3) µT or None (6-axis: roll and
+    pitch absolute, yaw from the gyro only), ``temp`` (N,) °C or None. Give the timing as
+    ``rate_hz`` (uniform) or ``t`` (N,) seconds, strictly increasing. ``params``: None
+    (defaults), a TOML file with ``[filter]`` (and ``[config]``) or a
+    :class:`~acs_jax.filter.FilterParams`; ``config`` a :class:`~acs_jax.filter.FilterConfig`
+    overriding the file's; ``calib`` a TOML file with ``[calibration]`` or a
+    :class:`~acs_jax.calibration.model.Calibration`. ``frame``: ``"enu"`` or ``"ned"``.
+    ``backend``: ``"auto"``, ``"c"`` or ``"jax"`` (module docstring).
+
+    NaN/Inf, empty input or time stamps that do not increase raise
+    :class:`acs_jax.recording.RecordingError` (a ``ValueError``) naming the array and row,
+    as the file loaders do.
+    """
+    from acs_jax.io.validate import validate
+    from acs_jax.recording import Recording
+
+    if frame not in ("enu", "ned"):
+        raise ValueError(f"frame must be 'enu' or 'ned', got {frame!r}")
+    g = _as_array("gyr", gyr, None, 3)
+    n = g.shape[0]
+    a = _as_array("acc", acc, n, 3)
+    m = None if mag is None else _as_array("mag", mag, n, 3)
+    tp = None if temp is None else _as_array("temp", temp, n, None)
+    if (rate_hz is None) == (t is None):
+        raise ValueError("give the timing as exactly one of rate_hz= (Hz) or t= (s, shape (N,))")
+    if t is None:
+        if not (np.isfinite(rate_hz) and rate_hz > 0):
+            raise ValueError(f"rate_hz must be a positive number, got {rate_hz!r}")
+        tt = np.arange(n, dtype=np.float64) / float(rate_hz)
+    else:
+        tt = _as_array("t", t, n, None)
+    rec = Recording(t=tt, gyr=g, acc=a, mag=m, temp=tp, name="input")
+    # the loaders' checks: empty, non-finite (array, column, row), time stamps; the units are the caller's
+    rec = validate(rec, source="acs_jax.estimate", check_units=False, rows=np.arange(n), row_label="row")
+    src = FilterSource(params, config, calib)
+    q, used, b = filter_quaternions(src, g, a, m, tp, rec.dt, use_mag=m is not None, backend=backend,
+                                    notes=lambda s: print(s, file=sys.stderr))
+    qf, rpy = attitude_in_frame(q, frame)
+    return Estimate(quat=qf, rpy=rpy, t=tt, frame=frame, used_mag=used, backend=b)
+
+
+def error_angles_np(q_est, q_ref) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """BROAD error angles (rad, float64) of ``q_err = q_est ⊗ q_ref⁻¹``: total
+    ``2 atan2(‖v‖, |w|)``, heading ``2 atan2(|z|, |w|)``, inclination
+    ``2 atan2(√(x²+y²), √(w²+z²))`` (NumPy twin of :func:`acs_jax.metrics.error_angles`)."""
+    a = np.asarray(q_est, np.float64)
+    b = np.asarray(q_ref, np.float64)
+    aw, ax, ay, az = np.moveaxis(a, -1, 0)
+    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    bx, by, bz = -bx, -by, -bz
+    w = aw * bw - ax * bx - ay * by - az * bz
+    x = aw * bx + ax * bw + ay * bz - az * by
+    y = aw * by - ax * bz + ay * bw + az * bx
+    z = aw * bz + ax * by - ay * bx + az * bw
+    w = np.abs(w)
+    total = 2.0 * np.arctan2(np.sqrt(x * x + y * y + z * z), w)
+    heading = 2.0 * np.arctan2(np.abs(z), w)
+    incl = 2.0 * np.arctan2(np.hypot(x, y), np.hypot(w, z))
+    return total, heading, incl
+
+
+def broad_rmse_np(q_est, q_ref, mask=None) -> dict[str, float]:
+    """BROAD metric of one recording, ``{"total", "heading", "inclination"}`` RMSE in degrees
+    over ``mask`` and the samples with a finite reference (NumPy, float64; equals
+    :func:`acs_jax.metrics.broad_rmse` within its float32 rounding)."""
+    ang = error_angles_np(q_est, q_ref)
+    ok = np.all(np.isfinite(np.asarray(q_ref, np.float64)), axis=-1)
+    if mask is not None:
+        ok &= np.asarray(mask, bool)
+    cnt = max(int(ok.sum()), 1)
+    return {k: float(np.rad2deg(np.sqrt(np.sum(np.where(ok, v, 0.0) ** 2) / cnt)))
+            for k, v in zip(("total", "heading", "inclination"), ang)}
