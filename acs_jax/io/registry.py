@@ -4,6 +4,8 @@ Formats (``format=`` / ``--format``):
 
 ========== ================================================================================
 broad      BROAD trial, ``.hdf5``/``.h5`` or ``.mat`` (:func:`acs_jax.io.broad.load_broad`)
+rasteiro   Rasteiro ABB-robot ``.mat`` of a raw 9-axis unit (:func:`acs_jax.io.rasteiro.load_rasteiro`);
+           a ``.mat`` holding that dataset's variables is read as one without ``format``
 csv        the default CSV layout (:mod:`acs_jax.io.csv`)
 fusion     x-io Fusion ``sensor_data.csv`` (preset ``configs/formats/fusion_xio.toml``)
 <preset>   any other file stem in ``configs/formats/`` (e.g. ``imucal_ferraris``)
@@ -27,7 +29,7 @@ from acs_jax.recording import Recording, RecordingError
 
 __all__ = ["load_recording", "save_recording", "FORMATS", "preset_paths", "resolve_format"]
 
-FORMATS = ("broad", "csv", "fusion", "npz", "mcap")
+FORMATS = ("broad", "csv", "fusion", "npz", "mcap", "rasteiro")
 _ALIASES = {"fusion": "fusion_xio", "imucal": "imucal_ferraris"}
 _SUFFIX = {".hdf5": "broad", ".h5": "broad", ".mat": "broad", ".npz": "npz", ".mcap": "mcap", ".csv": "csv-auto",
            ".txt": "csv-auto"}
@@ -134,7 +136,16 @@ def load_recording(path: str | Path, format: str | None = None, *, imu_topic: st
     if mu not in (None, "uT", "au"):
         raise RecordingError(f"{path}: --mag-units {mag_units} applies to CSV input only; {kind} stores µT "
                              "(au/direction for direction-only data is accepted)")
-    if kind == "broad":
+    if kind == "broad" and path.suffix.lower() == ".mat" and format is None:
+        from acs_jax.io.rasteiro import is_rasteiro
+
+        if is_rasteiro(path):
+            kind = "rasteiro"
+    if kind == "rasteiro":
+        from acs_jax.io.rasteiro import load_rasteiro
+
+        rec = load_rasteiro(path, validate=False)
+    elif kind == "broad":
         from acs_jax.io.broad import load_broad
 
         rec = load_broad(path, validate=False)
