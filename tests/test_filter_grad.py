@@ -6,10 +6,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from acs_jax.filter import FilterParams, scan_filter, to_inputs
+from acs_jax.filter import FilterConfig, FilterParams, scan_filter, to_inputs
 from acs_jax.metrics import error_angles
 
 from synth import constant_rate
+
+CFG = FilterConfig()  # the default schedule (corrections every 12th sample), 9-axis
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +47,7 @@ def test_gradient_matches_central_differences(x64):
     p0 = FilterParams.from_values(ACTIVE, dtype=jnp.float64)
 
     def loss(raw):
-        out = scan_filter(FilterParams(raw=raw), x)[1]
+        out = scan_filter(FilterParams.from_raw(raw), CFG.replace(dtype="float64"), x)[1]
         tot, head, inc = error_angles(out.q, qref)
         return jnp.mean(inc**2) + 0.5 * jnp.mean(head**2)
 
@@ -68,7 +70,7 @@ def test_gradients_finite_in_float32_default_params():
     qref = jnp.asarray(rec.quat_ref, jnp.float32)
 
     def loss(p):
-        tot, _, _ = error_angles(scan_filter(p, x)[1].q, qref)
+        tot, _, _ = error_angles(scan_filter(p, CFG, x)[1].q, qref)
         return jnp.mean(tot**2)
 
     g = jax.jit(jax.grad(loss))(FilterParams.default())
