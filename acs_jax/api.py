@@ -384,6 +384,12 @@ def _enu_to_ned(q: np.ndarray) -> np.ndarray:
     return np.stack([-_S * (x + y), _S * (w + z), _S * (w - z), _S * (y - x)], axis=-1)
 
 
+def _ned_to_enu(q: np.ndarray) -> np.ndarray:
+    """``q_(ENU→NED)* ⊗ q`` (float64, NumPy only)."""
+    w, x, y, z = np.moveaxis(np.asarray(q, np.float64), -1, 0)
+    return np.stack([_S * (x + y), -_S * (w + z), _S * (z - w), _S * (x - y)], axis=-1)
+
+
 def _to_rpy(q: np.ndarray) -> np.ndarray:
     """Roll, pitch, yaw (rad) of ``R = Rz(ψ) Ry(θ) Rx(φ)``, as :func:`acs_jax.io.quat_np.to_rpy`."""
     w, x, y, z = np.moveaxis(q, -1, 0)

@@ -55,7 +55,7 @@ def test_make_report_analytic(tmp_path):
     assert rows["no_ref"][4:] == ["–", "–", "–"]
     res = json.loads((d / "results.json").read_text())["recordings"]
     for rec, est, r in zip([a, b], [ea, eb], res):
-        assert r["rmse_deg"] == broad_rmse(est, rec.quat_ref, rec.eval_mask)
+        assert r["rmse_deg"] == pytest.approx(broad_rmse(est, rec.quat_ref, rec.eval_mask), abs=1e-4)  # float64 vs float32
     for png in ["heading_off_attitude.png", "heading_off_error.png", "tilt_off_attitude.png", "tilt_off_error.png",
                 "no_ref_attitude.png", "peers.png"]:
         assert _is_png(d / png), png
@@ -70,18 +70,19 @@ def test_cli_report_on_mcap(tmp_path):
     from acs_jax.cli.main import main
     from acs_jax.cli.report import load_input
     from acs_jax.config import load_filter_params
-    from acs_jax.filter import run, to_inputs
+    from acs_jax.filter import FilterConfig, run, to_inputs
 
     peers = tmp_path / "peers.json"
     peers.write_text(json.dumps({"imu_small": {"peer": {"total": 1.0, "heading": 0.5, "inclination": 0.8}}}))
     out = tmp_path / "rep"
-    assert main(["report", str(FIXTURE), "--peers", str(peers), "--out", str(out)]) == 0
+    assert main(["report", str(FIXTURE), "--peers", str(peers), "--out", str(out), "--backend", "jax"]) == 0
     rec = load_input(FIXTURE)
-    q = np.asarray(run(load_filter_params(None), to_inputs(rec)).q, np.float64)  # unpadded: the CLI pads to share compiles
-    want = broad_rmse(q, rec.quat_ref, rec.eval_mask)
+    q = np.asarray(run(load_filter_params(None), FilterConfig(), to_inputs(rec)).q, np.float64)  # one chunk, unpadded
+    want = broad_rmse(q, rec.quat_ref, rec.eval_mask)  # the JAX metric, float32
     row = _rows(out / "index.md")["imu_small"]
-    assert [float(x) for x in row[4:]] == [round(want[k], 3) for k in ("total", "heading", "inclination")]
-    assert json.loads((out / "results.json").read_text())["recordings"][0]["rmse_deg"] == want
+    assert [float(x) for x in row[4:]] == pytest.approx([want[k] for k in ("total", "heading", "inclination")], abs=1.5e-3)
+    got = json.loads((out / "results.json").read_text())["recordings"][0]["rmse_deg"]
+    assert got == pytest.approx(want, abs=1e-4)
     assert _is_png(out / "imu_small_attitude.png") and _is_png(out / "imu_small_error.png") and _is_png(out / "peers.png")
 
 
@@ -107,3 +108,25 @@ def test_report_bundle_for_demo(tmp_path):
     back = load_mcap(out["mcap"])
     assert np.array_equal(back.gyr, rec.gyr) and np.array_equal(back.quat_ref, rec.quat_ref)
     assert float(_rows(out["report"])["walk 1"][6]) == pytest.approx(1.0, abs=1e-3)
+
+
+def test_numpy_metric_and_frames_against_jax_and_scipy():
+    """The NumPy twins used by the reports and the fast path: the BROAD metric against
+    acs_jax.metrics (float32 JAX), NED<->ENU and roll/pitch/yaw against scipy."""
+    from acs_jax.api import _enu_to_ned, _ned_to_enu, _to_rpy, broad_rmse_np
+
+    rng = np.random.default_rng(5)
+    ref = Rotation.random(500, random_state=1)
+    est = Rotation.from_rotvec(rng.normal(0, 0.05, (500, 3))) * ref
+    qr, qe = ref.as_quat()[:, [3, 0, 1, 2]], est.as_quat()[:, [3, 0, 1, 2]]
+    mask = rng.uniform(size=500) > 0.3
+    want = broad_rmse(qe, qr, mask)
+    got = broad_rmse_np(qe, qr, mask)
+    assert got == pytest.approx(want, abs=2e-4)
+    assert got["total"] > 1.0  # not a trivial zero
+    c = Rotation.from_rotvec(np.pi * np.array([1.0, 1.0, 0.0]) / np.sqrt(2))  # ENU -> NED
+    ned = _enu_to_ned(qr)
+    np.testing.assert_allclose(np.abs(np.sum(ned * (c * ref).as_quat()[:, [3, 0, 1, 2]], axis=1)), 1.0, atol=1e-12)
+    np.testing.assert_allclose(_ned_to_enu(ned), qr, atol=1e-12)
+    ypr = ref.as_euler("ZYX")
+    np.testing.assert_allclose(_to_rpy(qr), ypr[:, ::-1], atol=1e-9)

@@ -39,26 +39,26 @@ def load_input(path: str | Path, fmt: str | None = None, **kw) -> Recording:
     raise RecordingError(f"{p}: unknown recording format (use --format broad|npz|mcap)")
 
 
-def estimate(rec: Recording, params, use_mag: bool = True):
-    """Body→ENU quaternions (N, 4) of the filter (:func:`acs_jax.filter.run`) over ``rec``.
+def estimate(rec: Recording, params=None, use_mag: bool = True, backend: str = "auto"):
+    """Body→ENU quaternions (N, 4, float64) of the filter over ``rec`` through the fast
+    single-lane path (:func:`acs_jax.api.filter_quaternions`: the C filter, or
+    :func:`acs_jax.filter.run` in fixed chunks, one compile for every length).
 
-    The input is padded with invalid samples (which leave the state untouched) up to a
-    power of two, so recordings of similar length share one compiled filter.
-    """
+    ``params``: an :class:`acs_jax.api.FilterSource`, a ``FilterParams``, a TOML path or None."""
     import numpy as np
 
-    from acs_jax.filter import run, to_inputs
+    from acs_jax.api import FilterSource, filter_quaternions
 
-    length = max(1024, 1 << (rec.n - 1).bit_length())
-    q = run(params, to_inputs(rec, length=length), use_mag=bool(use_mag and rec.has_mag)).q
-    return np.asarray(q, np.float64)[: rec.n]
+    src = params if isinstance(params, FilterSource) else FilterSource(params)
+    q, _, _ = filter_quaternions(src, rec.gyr, rec.acc, rec.mag, rec.temp, rec.dt, use_mag=use_mag, backend=backend)
+    return np.asarray(q, np.float64)
 
 
 def _main(args) -> int:
     from tqdm import tqdm
 
+    from acs_jax.api import FilterSource, SourceError
     from acs_jax.cli.main import CLIError
-    from acs_jax.config import load_filter_params
     from acs_jax.report import load_peers, make_report
 
     from acs_jax.cli.common import input_files, refuse_output_over_input
@@ -67,8 +67,11 @@ def _main(args) -> int:
     if Path(args.out).exists() and not Path(args.out).is_dir():
         raise CLIError(f"--out {args.out}: is a file; the report needs a directory")
     try:
-        params = load_filter_params(args.params)
+        params = FilterSource(args.params)
+        params.load()  # a bad --params file fails before any recording is read
         peers = load_peers(args.peers) if args.peers else None
+    except SourceError as e:
+        raise CLIError(f"--{e.option} {e.path}: {e.reason}") from None
     except ValueError as e:
         raise CLIError(str(e)) from None
     kw = {}
@@ -81,7 +84,7 @@ def _main(args) -> int:
         rec = load_input(path, args.format, **kw)
         use_mag = rec.has_mag and not args.no_mag
         recs.append(rec)
-        ests.append(estimate(rec, params, use_mag))
+        ests.append(estimate(rec, params, use_mag, args.backend))
         mags.append(use_mag)
     index = make_report(recs, ests, args.out, peers=peers, title=args.title, used_mag=mags)
     print(f"report: {index}")
@@ -103,5 +106,7 @@ def register(subparsers) -> None:
     p.add_argument("--imu-topic", default=None, help="MCAP input: the IMU topic (default: the only one)")
     p.add_argument("--mag-topic", default=None, help="MCAP input: the magnetometer topic (default: the one in the IMU's frame; '' for none)")
     p.add_argument("--title", default="acs_jax attitude report", help="title of index.md")
+    p.add_argument("--backend", choices=("auto", "c", "jax"), default="auto",
+                   help="filter implementation: c (compiled C filter), jax, auto (c when a C compiler is found)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (created; files inside are replaced)")
     p.set_defaults(func=_main)

@@ -3,18 +3,21 @@
 With the estimate ``q̂`` and reference ``q`` (both body→ENU), the error quaternion is
 ``q_e = q̂ ⊗ q⁻¹`` and (:mod:`acs_jax.metrics`) total ``2 acos|w|``, heading
 ``2 atan|z/w|``, inclination ``2 acos √(w² + z²)``; RMSE over the evaluation mask, in
-degrees, samples without a reference (NaN) left out.
+degrees, samples without a reference (NaN) left out. Computed in float64 NumPy
+(:func:`acs_jax.api.broad_rmse_np`, equal to :func:`acs_jax.metrics.broad_rmse` within its
+float32 rounding), so a report needs no JAX.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-import jax.numpy as jnp
 import numpy as np
 
-from acs_jax.io.quat_np import ned_to_enu, to_rpy
-from acs_jax.metrics import broad_rmse, error_angles
+from acs_jax.api import _ned_to_enu as ned_to_enu
+from acs_jax.api import _to_rpy as to_rpy
+from acs_jax.api import broad_rmse_np as broad_rmse
+from acs_jax.api import error_angles_np as error_angles
 from acs_jax.recording import Recording
 
 __all__ = ["Evaluation", "evaluate", "reference_enu"]
@@ -46,7 +49,7 @@ class Evaluation:
 
 
 def evaluate(rec: Recording, q_est, used_mag: bool = True) -> Evaluation:
-    """BROAD metric (:func:`acs_jax.metrics.broad_rmse`) and plot series of one estimate.
+    """BROAD metric (:func:`acs_jax.api.broad_rmse_np`) and plot series of one estimate.
 
     ``rmse`` is None when the recording has no reference or no evaluated sample with one."""
     q_est = np.asarray(q_est, np.float64)
@@ -58,7 +61,6 @@ def evaluate(rec: Recording, q_est, used_mag: bool = True) -> Evaluation:
         rpy_ref = np.rad2deg(to_rpy(ref))
         if np.any(rec.mask() & np.all(np.isfinite(ref), axis=-1)):
             rmse = broad_rmse(q_est, ref, rec.mask())
-            qe, qr = jnp.asarray(q_est), jnp.asarray(ref)
-            err = np.rad2deg(np.stack([np.asarray(a, np.float64) for a in error_angles(qe, qr.astype(qe.dtype))]))
+            err = np.rad2deg(np.stack(error_angles(q_est, ref)))
     return Evaluation(rec.name, rec.n, rec.duration, used_mag, rmse, np.asarray(rec.t), np.rad2deg(to_rpy(q_est)),
                       rpy_ref, err, rec.mask())

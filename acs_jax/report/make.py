@@ -56,7 +56,7 @@ def make_report(recordings: Sequence[Recording], estimates: Sequence | Mapping, 
     ``estimates``: one (N, 4) body→ENU quaternion array per recording (a sequence in the
     same order, or a mapping by recording name). ``peers``: a PEERS.json path or its dict
     ``{recording: {peer: {total, heading, inclination}}}``; adds a bar chart and table.
-    Every number in the tables is :func:`acs_jax.metrics.broad_rmse` of that recording.
+    Every number in the tables is the BROAD metric of that recording (:func:`acs_jax.api.broad_rmse_np`).
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
