@@ -1,0 +1,94 @@
+"""metrics_align: the fitted constant rotations are the ones put in, and nothing else is removed."""
+
+import numpy as np
+import pytest
+
+from acs_jax.metrics import broad_rmse
+from acs_jax.metrics_align import aligned_rmse, apply_alignment, fit_alignment
+
+
+def _qmul(p, q):
+    from acs_jax.metrics_align import _qmul as m
+
+    return m(p, q)
+
+
+def _axis_angle(axis, deg):
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    a = np.radians(deg) / 2
+    return np.concatenate([[np.cos(a)], np.sin(a) * axis])
+
+
+def _random_walk(n=3000, seed=0):
+    """A smooth random body→earth trajectory (rotation vector increments)."""
+    rng = np.random.default_rng(seed)
+    w = np.cumsum(rng.normal(0, 0.02, (n, 3)), axis=0)
+    q = np.empty((n, 4))
+    q[0] = [1, 0, 0, 0]
+    dt = 0.01
+    for k in range(1, n):
+        r = w[k] * dt
+        ang = np.linalg.norm(r)
+        dq = np.concatenate([[np.cos(ang / 2)], np.sin(ang / 2) * r / max(ang, 1e-12)])
+        q[k] = _qmul(q[k - 1], dq)
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def _conj(q):
+    return q * np.array([1, -1, -1, -1])
+
+
+def test_recovers_constant_offsets_exactly():
+    q_ref = _random_walk()
+    E0 = _axis_angle([0, 0, 1], 73.0)
+    S0 = _axis_angle([0.3, -0.5, 0.8], 6.0)
+    # q_ref = E0 q_est S0⁻¹  ⇔  q_est = E0⁻¹ q_ref S0
+    q_est = _qmul(_qmul(_conj(E0)[None], q_ref), S0[None])
+    raw = broad_rmse(q_est, q_ref)
+    assert raw["total"] > 30  # without alignment the error is the offsets
+    E, S = fit_alignment(q_est, q_ref)
+    assert abs(abs(np.dot(E, E0)) - 1) < 1e-9 and abs(abs(np.dot(S, S0)) - 1) < 1e-9
+    m = aligned_rmse(q_est, q_ref)
+    assert m["total"] < 0.05 and m["heading"] < 0.05 and m["inclination"] < 0.05
+    assert m["heading_offset_deg"] == pytest.approx(73.0, abs=1e-4)
+    assert m["body_misalignment_deg"] == pytest.approx(6.0, abs=1e-4)
+
+
+def test_time_varying_error_is_not_removed():
+    """A heading that drifts 0 → 20° stays in the residual (the fit takes out its mean only),
+    and an inclination error that switches sign half-way cannot be fitted away either."""
+    q_ref = _random_walk(seed=1)
+    n = len(q_ref)
+    drift = np.stack([_axis_angle([0, 0, 1], d) for d in np.linspace(0, 20, n)])
+    q_est = _qmul(drift, q_ref)
+    m = aligned_rmse(q_est, q_ref)
+    # a ramp 0..20° about its mean leaves 20/sqrt(12) = 5.77°; the body misalignment (3 more
+    # degrees of freedom) can soak up only the part that correlates with the body's attitude
+    assert 0.8 * 20 / np.sqrt(12) < m["heading"] < 1.01 * 20 / np.sqrt(12)
+    tilt = np.stack([_axis_angle([1, 0, 0], 3.0 if k < n // 2 else -3.0) for k in range(n)])
+    m2 = aligned_rmse(_qmul(tilt, q_ref), q_ref)
+    assert m2["inclination"] > 2.0
+
+
+def test_mask_and_nan_reference_are_skipped():
+    q_ref = _random_walk(seed=2)
+    E0 = _axis_angle([0, 0, 1], -120.0)
+    q_est = _qmul(_conj(E0)[None], q_ref)
+    q_ref2 = q_ref.copy()
+    q_ref2[100:200] = np.nan
+    mask = np.ones(len(q_ref), bool)
+    mask[:50] = False
+    q_est2 = q_est.copy()
+    q_est2[:50] = [0, 1, 0, 0]  # garbage where the mask is off
+    m = aligned_rmse(q_est2, q_ref2, mask)
+    assert m["total"] < 0.05
+    qa = apply_alignment(q_est, *fit_alignment(q_est, q_ref))
+    assert np.allclose(np.abs(np.sum(qa * q_ref, axis=1)), 1.0, atol=1e-9)
+
+
+def test_full_earth_rotation_option():
+    q_ref = _random_walk(seed=3)
+    E0 = _axis_angle([0.1, 0.2, 1.0], 40.0)  # tilted base: not a pure heading offset
+    q_est = _qmul(_conj(E0)[None], q_ref)
+    assert aligned_rmse(q_est, q_ref)["inclination"] > 1.0
+    assert aligned_rmse(q_est, q_ref, earth="full")["total"] < 0.05
