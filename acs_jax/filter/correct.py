@@ -104,16 +104,26 @@ class TiltResult(eqx.Module):
     dev: Float[Array, ""]  # | ‖f‖ − g |, m/s²
 
 
-def tilt_update(p: FilterParams, state: State, rot: Float[Array, "3 3"], acc: Float[Array, "3"], cc, p_tilt) -> TiltResult:
-    """Roll/pitch Kalman update (module docstring); ``p_tilt`` the predicted variance."""
+def tilt_update(p: FilterParams, state: State, rot: Float[Array, "3 3"], acc: Float[Array, "3"], cc, p_tilt,
+                skip=None, restart=None) -> TiltResult:
+    """Roll/pitch Kalman update (module docstring); ``p_tilt`` the predicted variance;
+    ``skip`` (traced bool or None) sets the gain to 0 (a clipped accelerometer); ``restart``
+    (traced bool or None) restarts the earth-frame low-pass from this measurement (after a
+    clipped gyro its history was seen through a wrong attitude)."""
     dev = jnp.abs(norm3(acc) - p.gravity)
     f_e = mv(rot, acc)
-    v_e = state.lp.acc_earth_rate + (cc.e_w2 * (f_e - state.lp.acc_earth) - cc.e_z * state.lp.acc_earth_rate)
-    acc_earth = state.lp.acc_earth + cc.e_h * v_e
+    ae0, ar0 = state.lp.acc_earth, state.lp.acc_earth_rate
+    if restart is not None:
+        ae0 = jnp.where(restart, f_e, ae0)
+        ar0 = jnp.where(restart, 0.0, ar0)
+    v_e = ar0 + (cc.e_w2 * (f_e - ae0) - cc.e_z * ar0)
+    acc_earth = ae0 + cc.e_h * v_e
     inv_e = 1.0 / norm3(acc_earth)
     gate = smooth_step(p.acc_gate_sharpness * (dev - p.acc_gate_threshold))
     r_t = p.acc_noise**2 * cc.inv_dt * (1.0 + p.acc_gate_gain * gate)
     k_t = p_tilt / (p_tilt + r_t)
+    if skip is not None:  # a clipped accelerometer sample in the interval: no tilt update
+        k_t = jnp.where(skip, 0.0, k_t)
     tx = k_t * (acc_earth[1] * inv_e)
     ty = -k_t * (acc_earth[0] * inv_e)
     return TiltResult(tx=tx, ty=ty, p_tilt=(1.0 - k_t) * p_tilt, acc_earth=tilt_vec(tx, ty, acc_earth),
@@ -128,8 +138,9 @@ class HeadingResult(eqx.Module):
 
 
 def heading_update(p: FilterParams, state: State, rot: Float[Array, "3 3"], mag: Float[Array, "3"], tilt: TiltResult,
-                   cc, p_yaw) -> HeadingResult:
-    """Heading Kalman update with norm/dip disturbance gating (module docstring)."""
+                   cc, p_yaw, skip=None) -> HeadingResult:
+    """Heading Kalman update with norm/dip disturbance gating (module docstring); ``skip``
+    (traced bool or None) sets the gain to 0 and keeps the references (a clipped magnetometer)."""
     m_e = tilt_vec(tilt.tx, tilt.ty, mv(rot, mag))
     delta_y = m_e[0] / jnp.sqrt(m_e[0] * m_e[0] + m_e[1] * m_e[1] + 1e-12)
     m_norm = norm3(mag)
@@ -145,6 +156,9 @@ def heading_update(p: FilterParams, state: State, rot: Float[Array, "3 3"], mag:
     r_y = p.mag_noise**2 * cc.inv_dt * (1.0 + p.mag_gate_gain * gate)
     k_y = p_yaw / (p_yaw + r_y)
     gam = cc.gam * (1.0 - 0.5 * gate)
+    if skip is not None:
+        k_y = jnp.where(skip, 0.0, k_y)
+        gam = jnp.where(skip, 0.0, gam)
     refs = MagRefs(norm=n_ref0 + gam * (m_norm - n_ref0), dip=s_ref0 + gam * (sdip - s_ref0))
     return HeadingResult(tz=k_y * delta_y, p_yaw=(1.0 - k_y) * p_yaw, refs=refs, gate=gate)
 
@@ -157,8 +171,11 @@ def bias_update(p: FilterParams, state: State, gyr, rest, rot, theta, cc, p_bias
     return bias, (1.0 - k_b) * p_bias
 
 
-def correct(p: FilterParams, state: State, prop: Propagated, m: Measured, use_mag: bool):
-    """One correction: ``(Attitude, LowPass, MagRefs, Gates, rest_acc)`` after it."""
+def correct(p: FilterParams, state: State, prop: Propagated, m: Measured, use_mag: bool, acc_clip_known: bool = False,
+            mag_clip=None, gyr_clip_known: bool = False):
+    """One correction: ``(Attitude, LowPass, MagRefs, Gates, rest_acc)`` after it.
+    ``acc_clip_known`` (static): the interval's clipped flag counts; ``mag_clip`` (traced bool
+    or None): this sample's magnetometer is clipped."""
     dt_c = prop.since.dt
     dev = jnp.abs(norm3(m.acc) - p.gravity)
     rest_acc = hermite_step(REST_SHARPNESS * (1.0 - dev / p.rest_acc_threshold))
@@ -168,9 +185,14 @@ def correct(p: FilterParams, state: State, prop: Propagated, m: Measured, use_ma
     q_p, rot = jax.lax.optimization_barrier((prop.q_p, quat_to_matrix(prop.q_p)))
     cc = correction_coefficients(p, dt_c)
     gq = p.gyr_noise**2 * dt_c
-    tilt = tilt_update(p, state, rot, m.acc, cc, state.att.p_tilt + gq)
+    skip_t = (prop.since.acc_clip > 0) if acc_clip_known else None
+    if skip_t is not None:
+        rest_acc = jnp.where(skip_t, 0.0, rest_acc)
+        rest = prop.rest_gyr * rest_acc
+    restart = (prop.since.gyr_clip > 0) if gyr_clip_known else None
+    tilt = tilt_update(p, state, rot, m.acc, cc, state.att.p_tilt + gq, skip_t, restart)
     if use_mag:
-        head = heading_update(p, state, rot, m.mag, tilt, cc, state.att.p_yaw + gq)
+        head = heading_update(p, state, rot, m.mag, tilt, cc, state.att.p_yaw + gq, mag_clip)
         tz, p_yaw, refs, mag_gate = head.tz, head.p_yaw, head.refs, head.gate
     else:
         tz = jnp.zeros_like(tilt.tx)

@@ -19,7 +19,7 @@ from acs_jax.filter.inputs import Inputs
 
 __all__ = [
     "TWO_PI", "REST_SHARPNESS", "GYR_MAX", "ACC_MAX", "MAG_MAX", "TEMP_MIN", "TEMP_MAX", "DT_MAX", "saturate",
-    "smooth_step", "hermite_step", "alpha", "Coeffs", "CorrCoeffs", "coefficients", "correction_coefficients",
+    "clip_flags", "CLIP_FRACTION", "smooth_step", "hermite_step", "alpha", "Coeffs", "CorrCoeffs", "coefficients", "correction_coefficients",
     "earth_lp_constants",
 ]
 
@@ -53,6 +53,22 @@ def saturate(x: Inputs) -> Inputs:
     return Inputs(gyr=clean(x.gyr, -GYR_MAX, GYR_MAX, 0.0, True), acc=clean(x.acc, -ACC_MAX, ACC_MAX, 0.0, True),
                   mag=clean(x.mag, -MAG_MAX, MAG_MAX, 0.0, True), temp=clean(x.temp, TEMP_MIN, TEMP_MAX, 25.0, False),
                   dt=clean(x.dt, 0.0, DT_MAX, 0.0, False), valid=x.valid & finite)
+
+
+CLIP_FRACTION = 0.999  # a reading at ≥ this fraction of its range counts as clipped
+
+
+def clip_flags(config, x: Inputs):
+    """``(gyr, acc, mag)`` clipped flags of a sample (bool scalars; None where the config
+    gives no range): any axis at ≥ 99.9 % of the sensor's range."""
+
+    def one(v, rng):
+        if rng is None:
+            return None
+        a = jnp.abs(v)
+        return (a[..., 0] >= CLIP_FRACTION * rng) | (a[..., 1] >= CLIP_FRACTION * rng) | (a[..., 2] >= CLIP_FRACTION * rng)
+
+    return one(x.gyr, config.gyr_range), one(x.acc, config.acc_range), one(x.mag, config.mag_range)
 
 
 def smooth_step(z):

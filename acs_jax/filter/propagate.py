@@ -49,9 +49,11 @@ class Propagated(eqx.Module):
     acc_mean: Float[Array, "3"]  # ā: rotation-compensated interval mean of the accelerometer, m/s²
 
 
-def propagate(p: FilterParams, state: State, x: Inputs, c: Coeffs, corr: Correction | None) -> Propagated:
+def propagate(p: FilterParams, state: State, x: Inputs, c: Coeffs, corr: Correction | None, acc_clip=None,
+              gyr_clip=None) -> Propagated:
     """Gyro low-pass, calibration, attitude propagation and interval sums for one sample.
-    ``p`` unwrapped parameters, ``x`` a saturated sample, ``c`` its coefficients."""
+    ``p`` unwrapped parameters, ``x`` a saturated sample, ``c`` its coefficients,
+    ``acc_clip``/``gyr_clip`` whether its readings are clipped (None: no range known)."""
     first = ~state.started
     lp_gyr = jnp.where(first, x.gyr, state.lp.gyr + c.a_gyr * (x.gyr - state.lp.gyr))
     gyr = lp_gyr if corr is None else correct_gyr(corr, lp_gyr, x.temp)
@@ -67,5 +69,9 @@ def propagate(p: FilterParams, state: State, x: Inputs, c: Coeffs, corr: Correct
     acc_sum = s.acc_sum + x.acc
     acc_x = s.acc_x + cross(phi, x.acc)
     acc_mean = (acc_sum + (acc_x - cross(phi, acc_sum))) * (1.0 / n)
-    since = Interval(n=n, dt=s.dt + x.dt, phi=phi, acc_sum=acc_sum, acc_x=acc_x, rest_acc=s.rest_acc)
+    def flag(old, new):
+        return old if new is None else jnp.maximum(old, new.astype(old.dtype))
+
+    since = Interval(n=n, dt=s.dt + x.dt, phi=phi, acc_sum=acc_sum, acc_x=acc_x, rest_acc=s.rest_acc,
+                     acc_clip=flag(s.acc_clip, acc_clip), gyr_clip=flag(s.gyr_clip, gyr_clip))
     return Propagated(q_p=q_p, lp_gyr=lp_gyr, gyr=gyr, rest_gyr=rest_gyr, since=since, acc_mean=acc_mean)

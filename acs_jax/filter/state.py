@@ -65,6 +65,8 @@ class Interval(eqx.Module):
     acc_sum: Float[Array, "3"]  # Σ a_k, m/s²
     acc_x: Float[Array, "3"]  # Σ φ_k × a_k, rad·m/s²
     rest_acc: Float[Array, ""]  # accelerometer factor of the rest weight at the last correction
+    acc_clip: Float[Array, ""]  # 1 if an accelerometer sample of the interval was clipped (its tilt update is skipped)
+    gyr_clip: Float[Array, ""]  # 1 if a gyro sample of the interval was clipped (the earth-frame low-pass restarts)
 
 
 class Gates(eqx.Module):
@@ -102,12 +104,13 @@ class Output(eqx.Module):
     mag_gate: Float[Array, ""]  # R_ψ multiplier − 1, normalised to [0, 2]
     rest: Float[Array, ""]  # rest weight in [0, 1]
     bias: Float[Array, "3"]  # gyro bias estimate, rad/s
+    clipped: Float[Array, ""]  # this sample's clipped readings: 1 gyro + 2 accelerometer + 4 magnetometer
 
 
 def zeros_interval(like: Float[Array, ""]) -> Interval:
     z3 = jnp.zeros((3,), like.dtype)
     z = jnp.zeros((), like.dtype)
-    return Interval(n=z, dt=z, phi=z3, acc_sum=z3, acc_x=z3, rest_acc=z)
+    return Interval(n=z, dt=z, phi=z3, acc_sum=z3, acc_x=z3, rest_acc=z, acc_clip=z, gyr_clip=z)
 
 
 def init(params: FilterParams, q0: Float[Array, "4"] | None = None) -> State:
@@ -140,7 +143,8 @@ _FLAT = {
     "mag_norm_ref": ("mag_ref", "norm"), "mag_dip_ref": ("mag_ref", "dip"), "t": ("t",),
     "align_acc": ("align", "acc"), "align_mag": ("align", "mag"), "align_n": ("align", "n"),
     "n_since": ("since", "n"), "dt_since": ("since", "dt"), "phi": ("since", "phi"), "acc_sum": ("since", "acc_sum"),
-    "acc_x": ("since", "acc_x"), "rest_acc": ("since", "rest_acc"), "acc_gate": ("gates", "acc"),
+    "acc_x": ("since", "acc_x"), "rest_acc": ("since", "rest_acc"), "acc_clip": ("since", "acc_clip"),
+    "gyr_clip": ("since", "gyr_clip"), "acc_gate": ("gates", "acc"),
     "mag_gate": ("gates", "mag"), "phase": ("phase",), "aligned": ("aligned",), "started": ("started",),
 }
 

@@ -92,6 +92,7 @@ alignment the output is the alignment of the current sample.
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 
@@ -100,19 +101,21 @@ from acs_jax.filter.alignment import align_update
 from acs_jax.filter.config import FilterConfig
 from acs_jax.filter.correct import correct, hold_measurements, measure
 from acs_jax.filter.inputs import Inputs
-from acs_jax.filter.ops import Coeffs, coefficients, renormalize, saturate
+from acs_jax.filter.ops import Coeffs, clip_flags, coefficients, renormalize, saturate
 from acs_jax.filter.params import FilterParams
 from acs_jax.filter.propagate import propagate
 from acs_jax.filter.state import Attitude, Interval, LowPass, Output, State
 
 __all__ = ["step", "schedule_tick"]
 
+GYR_CLIP_STD = 10.0  # a clipped gyro's unknown excess rate, as a standard deviation in units of its range
+
 
 def schedule_tick(config: FilterConfig, phase):
     """``(wrap, next phase)``: the schedule clock counts every sample (padding too) and a
     correction happens when ``phase + 1`` reaches ``correct_every``."""
     nxt = phase + 1.0
-    wrap = nxt >= float(config.correct_every)
+    wrap = nxt >= float(config.samples_per_correction)
     return wrap, jnp.where(wrap, 0.0, nxt).astype(jnp.asarray(phase).dtype)
 
 
@@ -143,15 +146,21 @@ def step(
     corr = None if calib is None else (calib if isinstance(calib, Correction) else prepare(calib))
     use_mag = bool(config.use_mag)
 
+    state_in = state
     wrap, phase = schedule_tick(config, state.phase)
-    prop = propagate(p, state, sample, coeffs, corr)
+    clip_g, clip_a, clip_m = clip_flags(config, sample)
+    if clip_g is not None:  # a clipped gyro: the rate beyond the range is unknown, trust the attitude less
+        v = jnp.where(clip_g, (GYR_CLIP_STD * config.gyr_range * sample.dt) ** 2, 0.0)
+        att0 = state.att
+        state = eqx.tree_at(lambda s_: (s_.att.p_tilt, s_.att.p_yaw), state, (att0.p_tilt + v, att0.p_yaw + v))
+    prop = propagate(p, state, sample, coeffs, corr, clip_a, clip_g)
     t_new = jnp.where(state.started, state.t + sample.dt, 0.0)
 
     def corrected(_):
         m = measure(p, state, prop, sample, corr)
-        att, lp, refs, gates, rest_acc = correct(p, state, prop, m, use_mag)
+        att, lp, refs, gates, rest_acc = correct(p, state, prop, m, use_mag, clip_a is not None, clip_m, clip_g is not None)
         z, z3 = jnp.zeros_like(t_new), jnp.zeros_like(prop.acc_mean)
-        since = Interval(n=z, dt=z, phi=z3, acc_sum=z3, acc_x=z3, rest_acc=rest_acc)
+        since = Interval(n=z, dt=z, phi=z3, acc_sum=z3, acc_x=z3, rest_acc=rest_acc, acc_clip=z, gyr_clip=z)
         return State(att=att, lp=lp, mag_ref=refs, since=since, gates=gates, align=state.align, t=t_new,
                      phase=phase, aligned=state.aligned, started=jnp.asarray(True))
 
@@ -183,10 +192,11 @@ def step(
         new = jax.lax.cond(state.aligned, filtered, aligning, None)
 
     # a missing (invalid) sample leaves the state as it was; the schedule's clock runs on
-    new = jax.tree.map(lambda n_, o_: jnp.where(sample.valid, n_, o_), new, state)
+    new = jax.tree.map(lambda n_, o_: jnp.where(sample.valid, n_, o_), new, state_in)
     new = State(att=new.att, lp=new.lp, mag_ref=new.mag_ref, since=new.since, gates=new.gates, align=new.align,
                 t=new.t, phase=phase, aligned=new.aligned, started=new.started)
 
+    state = state_in
     zero = jnp.zeros_like(prop.rest_gyr)
     out = Output(
         q=new.att.q,
@@ -194,5 +204,15 @@ def step(
         mag_gate=jnp.where(state.aligned, new.gates.mag, zero),
         rest=jnp.where(state.aligned, prop.rest_gyr * new.since.rest_acc, zero),
         bias=new.att.bias,
+        clipped=_clip_code(clip_g, clip_a, clip_m, zero),
     )
     return new, out
+
+
+def _clip_code(g, a, m, zero):
+    """1·gyro + 2·accelerometer + 4·magnetometer clipped (0 where no range is known)."""
+    code = zero
+    for flag, w in ((g, 1.0), (a, 2.0), (m, 4.0)):
+        if flag is not None:
+            code = code + w * flag.astype(zero.dtype)
+    return code
