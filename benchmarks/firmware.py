@@ -8,15 +8,19 @@ x-io Fusion's C AHRS and VQF's C++.
   shared library with a small loop), and of VQF's C++ (``vqf.VQF.updateBatch``: the
   package's compiled C++ loop), all over the same BROAD-like recording.
 * **ARM** (QEMU, see :mod:`acs_jax.export.targets`): instructions per update on each
-  target (``-singlestep -d exec,nochain``, marker functions around each call), and
-  ``FusionAhrsUpdate`` compiled with the same flags and counted the same way. With
+  target (``-singlestep -d exec,nochain``, marker functions around each call), MEAN and
+  WORST, and ``FusionAhrsUpdate`` compiled with the same flags (``-O2 -flto
+  -ffp-contract=off``) and counted the same way over the same samples. With
   ``correct_every`` = N the filter has two kinds of update (propagation only; propagation
-  + correction, every N-th): ``acs_update`` is the mean over 4 whole intervals of a
-  recorded vector (what sets the CPU load), and both kinds are listed; Fusion's figure is
-  its mean over the same number of updates. CPU load at
-  100 Hz on the paper's 55 MHz ARM7TDMI = instructions × CPI × 100 / 55e6, given for
-  CPI = 1 (the instruction count itself) and CPI = 2 (a typical ARM7TDMI figure for
-  load/branch-heavy soft-float code running from flash with one wait state).
+  + correction, every N-th); each schedule of ``SCHEDULES`` (the shipped 12, and 1: one
+  correction per sample) is counted over whole intervals of a recorded vector with
+  constant dt (the mean sets the CPU load), over the same vector with dt changing every
+  sample (the per-dt cache misses: the worst case of a jittery clock), and over the
+  start-up (coarse alignment) updates; "worst" is the largest single update of all three.
+  ARM7TDMI at the paper's 55 MHz: µs = instructions × CPI / 55, for CPI = 1 (the
+  instruction count itself) and CPI = 2 (a typical ARM7TDMI figure for load/branch-heavy
+  soft-float code from flash with one wait state); the worst update is checked against
+  the sample period at 50 Hz (the paper's unit) and 100 Hz.
 * Flash and RAM of the filter (``arm-none-eabi-size``: filter objects, linked size probe).
 
 Run: ``PYTHONPATH=. python benchmarks/firmware.py [--json OUT] [--n 200000]``.
@@ -78,10 +82,10 @@ FUSION_TARGET_MAIN = r"""
 #include <string.h>
 #include "Fusion.h"
 #include "vector_data.h"
-void acs_marker_begin(void) __attribute__((noinline));
-void acs_marker_end(void) __attribute__((noinline));
-void acs_marker_begin(void) { __asm__ volatile("" ::: "memory"); }
-void acs_marker_end(void) { __asm__ volatile("" ::: "memory"); }
+void acs_marker_begin(void) __attribute__((noinline, noclone, used));
+void acs_marker_end(void) __attribute__((noinline, noclone, used));
+void acs_marker_begin(void) { __asm__ volatile("@ acs_marker_begin" ::: "memory"); }
+void acs_marker_end(void) { __asm__ volatile("@ acs_marker_end" ::: "memory"); }
 static float word(unsigned long i) { float f; uint32_t u = acs_vec[i]; memcpy(&f, &u, sizeof f); return f; }
 int main(void)
 {
@@ -184,7 +188,20 @@ def host_rates(arr, fusion_dir: Path | None, tmp: Path) -> dict:
     return out
 
 
+SCHEDULES = (12, 1)  # the shipped schedule, and one correction per sample
+DEADLINES_HZ = (50.0, 100.0)  # the paper's unit runs at 50 Hz
+ARM7_HZ = 55e6  # the paper's ARM7TDMI clock
+
+
+def _stats(c) -> dict:
+    c = np.asarray(c)
+    return {"mean": round(float(c.mean()), 1), "worst": int(c.max()), "median": int(np.median(c)), "n": int(c.size)}
+
+
 def arm_counts(arr, fusion_dir: Path | None, tmp: Path) -> dict:
+    """Instructions per update on every target, mean and worst, at each schedule of
+    SCHEDULES: over whole correction intervals of a recorded vector (constant dt), the
+    same with dt changing every sample, and over the start-up (alignment) updates."""
     if not (T.have_toolchain() and T.have_qemu()):
         return {}
     p = FilterParams.default()
@@ -192,28 +209,37 @@ def arm_counts(arr, fusion_dir: Path | None, tmp: Path) -> dict:
     export_firmware(p, fw)
     f = host_filter(p)
     q, _ = f.run(*(arr[k][:1000] for k in ("gyr", "acc", "mag", "temp", "dt")))
-    # whole correction intervals: 1 warm-up update + 4 intervals of correct_every updates each
-    ce = int(p.values()["correct_every"])
-    k0, m = 1000, 1 + 4 * max(ce, 4)
-    sl = {k: arr[k][k0:k0 + m] for k in ("gyr", "acc", "mag", "temp", "dt")}
-    vec = tmp / "vec"
-    vec.mkdir()
-    T.write_vector_header(vec / "vector_data.h", sl["gyr"], sl["acc"], sl["mag"], sl["temp"], sl["dt"], q0=q[-1])
-    # a second vector whose dt changes every sample (jittery clock: the per-dt cache misses)
-    jit = tmp / "vecjit"
-    jit.mkdir()
-    dtj = (sl["dt"] * (1.0 + 0.01 * np.arange(m) % 3)).astype(np.float32)
-    T.write_vector_header(jit / "vector_data.h", sl["gyr"], sl["acc"], sl["mag"], sl["temp"], dtj, q0=q[-1])
-    out = {}
-    for tg in T.TARGETS:
-        c = T.count_instructions(T.build_elf(fw, tg, tmp / "b", vector_dir=vec, count=True), tg, tmp)
-        cj = T.count_instructions(T.build_elf(fw, tg, tmp / "bj", vector_dir=jit, count=True), tg, tmp)
-        c, cj = np.asarray(c[1:]), np.asarray(cj[1:])
-        # mean over whole intervals (the CPU load); the propagation-only and correction updates apart
-        out[tg] = {"acs_update": int(round(c.mean())), "acs_update_dt_changes": int(round(cj.mean())),
-                   "acs_update_between_corrections": int(np.median(c)), "acs_update_correction": int(c.max()),
-                   "acs_update_dt_changes_correction": int(cj.max()), "correct_every": ce}
+    k0 = 1000
+    out = {tg: {} for tg in T.TARGETS}
+
+    def vec(name, sl, **kw):
+        d = tmp / name
+        d.mkdir(exist_ok=True)
+        T.write_vector_header(d / "vector_data.h", sl["gyr"], sl["acc"], sl["mag"], sl["temp"], sl["dt"], **kw)
+        return d
+
+    for ce in SCHEDULES:
+        m = 1 + 4 * max(ce, 12)  # one warm-up update, then whole correction intervals
+        sl = {k: arr[k][k0:k0 + m] for k in ("gyr", "acc", "mag", "temp", "dt")}
+        slj = dict(sl, dt=(sl["dt"] * (1.0 + 0.01 * (np.arange(m) % 3))).astype(np.float32))  # the per-dt cache misses
+        n_al = int(np.ceil(0.3 / float(np.median(arr["dt"]))))  # beyond align_settle_s + align_avg_s = 0.2 s
+        sla = {k: arr[k][:n_al] for k in ("gyr", "acc", "mag", "temp", "dt")}
+        dirs = {"steady": vec(f"v{ce}", sl, q0=q[-1], correct_every=ce),
+                "dt_changes": vec(f"vj{ce}", slj, q0=q[-1], correct_every=ce),
+                "startup": vec(f"va{ce}", sla, correct_every=ce, align=True)}
+        for tg in T.TARGETS:
+            r = {}
+            for kind, d in dirs.items():
+                c = T.count_instructions(T.build_elf(fw, tg, tmp / f"b-{kind}-{ce}", vector_dir=d, count=True), tg, tmp)
+                c = c[1:] if kind != "startup" else c
+                r[kind] = _stats(c)
+                if kind == "steady":
+                    r[kind]["between_corrections"] = int(np.min(c)) if ce == 1 else int(np.median(c))
+            r["worst_any"] = max(r[k]["worst"] for k in dirs)
+            out[tg][f"correct_every={ce}"] = r
     if fusion_dir is not None:
+        m = 1 + 4 * 12
+        sl = {k: arr[k][k0:k0 + m] for k in ("gyr", "acc", "mag", "temp", "dt")}
         fvec = tmp / "fvec"
         fvec.mkdir()
         T.write_vector_header(fvec / "vector_data.h", np.degrees(sl["gyr"]), sl["acc"] / 9.80665, sl["mag"], sl["temp"], sl["dt"])
@@ -223,14 +249,36 @@ def arm_counts(arr, fusion_dir: Path | None, tmp: Path) -> dict:
             elf = tmp / f"fusion-{tg}.elf"
             start = T.TARGET_SRC / ("startup_cm.c" if t.m_profile else "startup_arm.S")
             ld = T.TARGET_SRC / ("link_mps2.ld" if t.m_profile else "link_versatile.ld")
-            cmd = [T.CROSS, "-std=c99", "-O2", "-ffp-contract=off", "-fno-math-errno", "-ffunction-sections", "-fdata-sections",
-                   *t.cpu_flags, "-I", str(fusion_dir), "-I", str(fvec), "-I", str(T.TARGET_SRC), "-nostartfiles",
-                   "--specs=nano.specs", "-T", str(ld), "-Wl,--gc-sections", "-o", str(elf), str(start),
+            cmd = [T.CROSS, "-std=c99", "-O2", "-flto", "-ffp-contract=off", "-fno-math-errno", "-ffunction-sections",
+                   "-fdata-sections", *t.cpu_flags, "-I", str(fusion_dir), "-I", str(fvec), "-I", str(T.TARGET_SRC),
+                   "-nostartfiles", "--specs=nano.specs", "-T", str(ld), "-Wl,--gc-sections", "-o", str(elf), str(start),
                    str(T.TARGET_SRC / "semihost.c"), str(main), *glob.glob(str(fusion_dir / "*.c")), "-lm"]
             subprocess.run(cmd, check=True, capture_output=True)
-            c = np.asarray(T.count_instructions(elf, tg, tmp)[1:])
-            out[tg]["FusionAhrsUpdate"] = int(round(c.mean()))
-            out[tg]["FusionAhrsUpdate_max"] = int(c.max())
+            out[tg]["FusionAhrsUpdate"] = _stats(T.count_instructions(elf, tg, tmp)[1:])
+    return out
+
+
+def arm7_timing(counts: dict) -> dict:
+    """ARM7TDMI at 55 MHz: µs per update (mean, worst) at CPI 1 and 2, and the worst
+    update's share of the sample period at each deadline of DEADLINES_HZ."""
+    out = {}
+    for tg in ("arm7tdmi-arm", "arm7tdmi-thumb"):
+        if tg not in counts:
+            continue
+        rows = {f"acs_update correct_every={ce}": (counts[tg][f"correct_every={ce}"]["steady"]["mean"],
+                                                   counts[tg][f"correct_every={ce}"]["worst_any"]) for ce in SCHEDULES}
+        if "FusionAhrsUpdate" in counts[tg]:
+            rows["FusionAhrsUpdate"] = (counts[tg]["FusionAhrsUpdate"]["mean"], counts[tg]["FusionAhrsUpdate"]["worst"])
+        out[tg] = {}
+        for name, (mean, worst) in rows.items():
+            r = {}
+            for cpi in (1, 2):
+                r[f"CPI={cpi}"] = {"mean_us": round(mean * cpi / ARM7_HZ * 1e6, 1), "worst_us": round(worst * cpi / ARM7_HZ * 1e6, 1),
+                                   **{f"worst_share_of_{int(hz)}Hz_period_percent": round(100.0 * worst * cpi / ARM7_HZ * hz, 2)
+                                      for hz in DEADLINES_HZ},
+                                   **{f"mean_cpu_load_{int(hz)}Hz_percent": round(100.0 * mean * cpi / ARM7_HZ * hz, 2)
+                                      for hz in DEADLINES_HZ}}
+            out[tg][name] = r
     return out
 
 
@@ -268,27 +316,35 @@ def main() -> int:
             "arm_instructions_per_update": arm_counts(arr, fusion_dir, tmp),
             "arm_sizes_bytes": sizes(tmp),
         }
-    arm7 = res["arm_instructions_per_update"].get("arm7tdmi-arm", {}).get("acs_update")
-    if arm7:
-        res["arm7_55MHz_100Hz_cpu_load_percent"] = {f"CPI={c}": 100.0 * arm7 * c * 100 / 55e6 for c in (1, 2)}
-        th = res["arm_instructions_per_update"]["arm7tdmi-thumb"]["acs_update"]
-        res["arm7thumb_55MHz_100Hz_cpu_load_percent"] = {f"CPI={c}": 100.0 * th * c * 100 / 55e6 for c in (1, 2)}
+    counts = res["arm_instructions_per_update"]
+    if counts:
+        res["arm7_55MHz"] = arm7_timing(counts)
     print(f"host ({res['machine']}, {res['recording']}, {args.n} samples):")
     for k, v in res["host_samples_per_s"].items():
         print(f"  {k:32s} {v / 1e6:8.2f} M samples/s   {1e9 / v:8.1f} ns/update")
-    if res["arm_instructions_per_update"]:
-        print("instructions per update (QEMU, -O2 -ffp-contract=off):")
-        print(f"  mean per update over whole correction intervals (correct_every = "
-              f"{next(iter(res['arm_instructions_per_update'].values()))['correct_every']}); "
-              "'between'/'correction': the two kinds of update")
-        print(f"  {'target':16s} {'acs_update':>11s} {'between':>8s} {'correction':>11s} {'(dt changes)':>13s} "
-              f"{'FusionAhrsUpdate':>17s} {'(max)':>6s}")
-        for tg, c in res["arm_instructions_per_update"].items():
-            print(f"  {tg:16s} {c['acs_update']:11d} {c['acs_update_between_corrections']:8d} {c['acs_update_correction']:11d} "
-                  f"{c['acs_update_dt_changes']:13d} {c.get('FusionAhrsUpdate', float('nan')):17} {c.get('FusionAhrsUpdate_max', float('nan')):6}")
-    if arm7:
-        print("ARM7TDMI 55 MHz, 100 Hz CPU load: ARM", {k: round(v, 2) for k, v in res["arm7_55MHz_100Hz_cpu_load_percent"].items()},
-              "Thumb", {k: round(v, 2) for k, v in res["arm7thumb_55MHz_100Hz_cpu_load_percent"].items()})
+    if counts:
+        print("instructions per update (QEMU count; -O2 -flto -ffp-contract=off), mean / worst:")
+        print("  steady: whole correction intervals, constant dt; dt changes: dt differs every sample;")
+        print("  start-up: the first 0.3 s (coarse alignment); worst: over all three")
+        print(f"  {'target':16s} {'N':>3s} {'mean':>8s} {'between':>8s} {'worst':>7s} {'dt chg mean/worst':>18s} "
+              f"{'start-up worst':>15s} {'worst':>7s} {'Fusion mean/worst':>18s}")
+        for tg, c in counts.items():
+            fu = c.get("FusionAhrsUpdate")
+            for ce in SCHEDULES:
+                r = c[f"correct_every={ce}"]
+                fus = f"{fu['mean']:.0f} / {fu['worst']}" if fu else "-"
+                print(f"  {tg:16s} {ce:3d} {r['steady']['mean']:8.1f} {r['steady']['between_corrections']:8d} "
+                      f"{r['steady']['worst']:7d} {r['dt_changes']['mean']:9.1f} / {r['dt_changes']['worst']:<6d} "
+                      f"{r['startup']['worst']:15d} {r['worst_any']:7d} {fus:>18s}")
+        print("ARM7TDMI at 55 MHz: microseconds per update, mean / worst (worst's share of the sample period):")
+        for tg, rows in res["arm7_55MHz"].items():
+            for name, r in rows.items():
+                cells = []
+                for cpi in (1, 2):
+                    x = r[f"CPI={cpi}"]
+                    cells.append(f"CPI {cpi}: {x['mean_us']:7.1f} / {x['worst_us']:7.1f} us "
+                                 f"(50 Hz {x['worst_share_of_50Hz_period_percent']:.2f} %, 100 Hz {x['worst_share_of_100Hz_period_percent']:.2f} %)")
+                print(f"  {tg:15s} {name:28s} " + "   ".join(cells))
     if res["arm_sizes_bytes"]:
         print("sizes (bytes):")
         for tg, s in res["arm_sizes_bytes"].items():

@@ -72,4 +72,4 @@ def test_instruction_count_is_deterministic_and_in_budget(work, tmp_path):
     # (M4F, hardware float, -flto; 2026-12-17: 235 and 821, mean over an interval 282)
     assert np.sum(c > 400) == 2  # the two correction updates
     assert 150 < np.median(c) < 260 and 500 < c.max() < 1100
-    assert c.mean() < 304  # x-io Fusion's FusionAhrsUpdate, same flags and count (benchmarks/firmware.py)
+    assert c.mean() < 304  # x-io Fusion's FusionAhrsUpdate without LTO (with -flto, as here: 263; benchmarks/firmware.py)
