@@ -75,3 +75,22 @@ def test_mask_partial_block_and_k1():
     assert decimate(rec, 1) is rec
     with pytest.raises(ValueError):
         decimate(rec, 0)
+
+
+def test_resample_uniform_grid_on_constant_rate():
+    """Irregular stamps of a constant-rate rotation → a uniform grid: gyro unchanged, the
+    reference within the nlerp error of the analytic attitude (small steps)."""
+    from acs_jax.sim.decimate import resample
+
+    rec, w, ax = _constant_rate(n=600, fs=286.0)
+    rng = np.random.default_rng(0)
+    keep = np.sort(rng.choice(rec.n, 300, replace=False))
+    irr = rec.slice(0, None).replace(t=rec.t[keep], gyr=rec.gyr[keep], acc=rec.acc[keep], mag=rec.mag[keep],
+                                     quat_ref=rec.quat_ref[keep], eval_mask=rec.eval_mask[keep])
+    u = resample(irr, 100.0)
+    assert np.allclose(np.diff(u.t), 0.01)
+    np.testing.assert_allclose(u.gyr, np.tile(w, (u.n, 1)), atol=1e-12)
+    ang = np.linalg.norm(w) * u.t
+    q_true = np.column_stack([np.cos(ang / 2), np.sin(ang / 2)[:, None] * ax])
+    err = np.degrees(2 * np.arccos(np.clip(np.abs(np.sum(u.quat_ref * q_true, axis=1)), 0, 1)))
+    assert err.max() < 0.05 and u.eval_mask.all()
