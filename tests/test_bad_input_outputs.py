@@ -127,16 +127,19 @@ def test_ctrl_c_swallowed_by_gc_callback_still_stops(rec_csv, tmp_path):
     assert [f.name for f in tmp_path.iterdir() if f.name.startswith(".att")] == []
 
 
-@pytest.mark.parametrize("delay", [2.0, 5.0])
+@pytest.mark.parametrize("delay", [1.0, 3.0])
 def test_sigint_keeps_old_output(rec_csv, tmp_path, delay):
-    """A real Ctrl-C (SIGINT) to ``acs-jax estimate`` during imports/compilation: exit 130, old output byte-identical."""
+    """A real Ctrl-C (SIGINT) to ``acs-jax estimate --backend jax`` during JAX's import and
+    compilation (where D2 was seen): exit 130, old output byte-identical."""
     out = tmp_path / "att.csv"
     old = b"t,qw,qx,qy,qz,roll_deg,pitch_deg,yaw_deg\n0,1,0,0,0,0,0,0\n"
     out.write_bytes(old)
-    proc = subprocess.Popen([sys.executable, "-m", "acs_jax", "estimate", str(rec_csv), "--out", str(out)],
+    proc = subprocess.Popen([sys.executable, "-m", "acs_jax", "estimate", str(rec_csv), "--backend", "jax",
+                             "--out", str(out)],
                             cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(delay)
     if proc.poll() is not None:
+        proc.communicate()
         pytest.skip(f"the run ended within {delay} s, before the interrupt")
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=300)

@@ -123,13 +123,15 @@ def clean_reference(rec: Recording, tol: float = QUAT_NORM_TOL) -> tuple[Recordi
     if rec.quat_ref is None:
         return rec, 0
     q = np.asarray(rec.quat_ref, np.float64)
-    nrm = np.linalg.norm(q, axis=1)
-    bad = np.isfinite(nrm) & (np.abs(nrm - 1.0) > tol)
+    fin = np.all(np.isfinite(q), axis=1)
+    nrm = np.linalg.norm(np.where(fin[:, None], q, 0.0), axis=1)
+    bad = fin & (np.abs(nrm - 1.0) > tol)
     k = int(bad.sum())
-    if not k:
+    partial = ~fin & ~np.all(np.isnan(q), axis=1)  # Inf or partly NaN rows: all NaN (no Inf arithmetic later)
+    if not k and not partial.any():
         return rec, 0
     q = q.copy()
-    q[bad] = np.nan
+    q[bad | partial] = np.nan
     return rec.replace(quat_ref=q), k
 
 
