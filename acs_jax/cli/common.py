@@ -21,6 +21,9 @@ def add_input_options(p: argparse.ArgumentParser) -> None:
                    help="filter parameters: a TOML file with a [filter] table (default: configs/default.toml values)")
     p.add_argument("--calib", metavar="FILE", default=None,
                    help="sensor calibration: a TOML file with a [calibration] table, applied before the filter")
+    p.add_argument("--force-calib", action="store_true",
+                   help="use a --calib whose matrices look wrong (mirrored, det < 0, or condition number above 10); "
+                        "an exactly singular one is refused anyway")
     p.add_argument("--no-mag", action="store_true",
                    help="ignore the magnetometer (6-axis mode: roll and pitch absolute, yaw from the gyro only)")
     p.add_argument("--imu-topic", metavar="T", default=None, help="MCAP only: topic of the IMU messages (default: auto)")
@@ -106,21 +109,25 @@ def load_params(path):
         raise CLIError(f"--params {path}: {e.args[0] if e.args else e}") from None
 
 
-def load_calib(path):
-    """The ``[calibration]`` of a TOML file, or None without ``--calib``."""
+def load_calib(path, force: bool = False):
+    """The ``[calibration]`` of a TOML file, or None without ``--calib``; its matrices are checked
+    (:func:`acs_jax.calibration.io.check_matrices`; ``force``: ``--force-calib``)."""
     if path is None:
         return None
     try:
-        from acs_jax.calibration.io import load_calibration
+        from acs_jax.calibration.io import read_calibration
     except ModuleNotFoundError as e:
         if e.name == "acs_jax.calibration.io":
             raise CLIError(f"--calib {path}: calibration files are not supported in this build "
                            "(acs_jax.calibration.io is missing)") from None
         raise
     try:
-        return load_calibration(path)
+        calib, check = read_calibration(path, force=force)
     except (ValueError, KeyError, TypeError) as e:
         raise CLIError(f"--calib {path}: {e.args[0] if e.args else e}") from None
+    for n in check["notes"]:
+        note(f"note: --calib {path}: {n}")
+    return calib
 
 
 def note(msg: str) -> None:
@@ -147,7 +154,8 @@ def same_file(a, b) -> bool:
 def input_files(args) -> list[tuple[str, str]]:
     """``(label, path)`` of every file a command reads, from the usual argument names:
     ``input``/``inputs`` (directories expanded to their files), ``--params``, ``--calib``,
-    ``--format`` (when it is a mapping file), ``dir`` (firmware-run's exported C)."""
+    ``--format`` (when it is a mapping file), ``--config`` (tune), ``--base`` (calibrate),
+    ``dir`` (firmware-run's exported C)."""
     out: list[tuple[str, str]] = []
     items = []
     if getattr(args, "input", None) is not None:
@@ -158,7 +166,7 @@ def input_files(args) -> list[tuple[str, str]]:
         if p.is_dir():
             out += [("INPUT", str(f)) for f in sorted(p.iterdir()) if f.is_file()]
         out.append(("INPUT", str(p)))
-    for opt in ("params", "calib", "format"):
+    for opt in ("params", "calib", "format", "config", "base"):
         v = getattr(args, opt, None)
         if v is not None and (opt != "format" or Path(str(v)).is_file()):
             out.append((f"--{opt}", str(v)))
