@@ -7,7 +7,7 @@ export → report (``acs-jax demo``, :mod:`acs_jax.cli.demo`).
    (:func:`acs_jax.sim.sensors.corrupt`).
 2. :func:`calibrate` — the paper's six-position (accelerometer, eq. 1) and rate-table (gyro,
    eq. 2) tests simulated with that same unit and fitted
-   (:func:`acs_jax.calibration.procedures.paper_calibration`); fitted vs true parameters.
+   (:func:`acs_jax.sim.calibration_procedures.paper_calibration`); fitted vs true parameters.
 3. :func:`tune` — Adam on the differentiable filter over the training walks
    (:mod:`acs_jax.tune`), loss = mean per-recording RMSE of the total error angle (Huber).
 4. :func:`evaluate` — BROAD metric (:func:`acs_jax.metrics.broad_rmse`) of default and tuned
@@ -151,7 +151,7 @@ def calibrate(errors, spec, out_dir: Path, seed: int = 0, hold_s: float = 10.0):
 
     from acs_jax.calibration.io import save_calibration
     from acs_jax.calibration.magnetometer import ellipsoid_fit
-    from acs_jax.calibration.procedures import paper_calibration
+    from acs_jax.sim.calibration_procedures import paper_calibration
     from acs_jax.sim.scenarios import get_scenario
     from acs_jax.sim.sensors import corrupt, errors_to_calibration
 

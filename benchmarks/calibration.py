@@ -96,7 +96,7 @@ def main(argv=None):
 
     # ---------------------------------------------------------------- imu_tk session
     rt = load_imu_tk(root / "imu_tk")
-    (a2, g2, rep), first, warm = _timed(lambda: multipose(rt, g=GRAVITY, init=50.0, dtype=jnp.float64), args.repeat)
+    (a2, g2, rep), first, warm = _timed(lambda: multipose(rt, g=GRAVITY, dtype=jnp.float64), args.repeat)
     rows.append({"session": "imu_tk", "method": "nominal scale (offset 32768, 1 g = 3700 counts, gyro 1/6258)",
                  "poses": rep["n_poses"], "gravity_norm_rms": rep["baseline_gravity_norm_rms"], "first_s": 0.0, "warm_s": 0.0})
     rows.append({"session": "imu_tk", "method": "acs_jax multipose (sweep + acc + gyro)", "poses": rep["n_poses"],

@@ -32,7 +32,7 @@ import sys
 import jax
 import numpy as np
 
-from acs_jax.calibration.procedures import paper_calibration
+from acs_jax.sim.calibration_procedures import paper_calibration
 from acs_jax.config import load_filter_params
 from acs_jax.rotation import quat_to_rpy
 from acs_jax.sim.paper import EXPERIMENTS, PAPER_FIGURES, PAPER_PARAMS, estimate, score, simulate_experiments

@@ -29,27 +29,40 @@ def _smooth(n):
 
 
 def session(rng, truth, n_poses=30, rate=100.0, static_s=3.0, move_s=2.0, acc_noise=0.02, gyr_noise=0.005,
-            rotations=None, temp=None):
-    """Continuous multi-pose session; ``rotations``: list of scipy Rotations (body→world) to use as poses."""
+            rotations=None, temp=None, lead_s=0.0):
+    """Continuous multi-pose session; ``rotations``: list of scipy Rotations (body→world) to use as poses.
+
+    ``static_s`` / ``move_s``: seconds per pose / per motion, a number or a ``(lo, hi)`` range
+    drawn uniformly for each; ``lead_s``: the first pose lasts this much longer (an initial
+    static period).
+    """
     rots = rotations if rotations is not None else list(Rotation.random(n_poses, random_state=rng))
-    ns, nm = int(static_s * rate), int(move_s * rate)
-    R_all, W_all = [], []
+
+    def draw(v):
+        return float(rng.uniform(*v)) if isinstance(v, (tuple, list)) else float(v)
+
+    R_all, W_all, truth_iv = [], [], []
+    n0 = 0
     for k, R in enumerate(rots):
-        R_all += [R.as_matrix()] * ns
-        W_all += [np.zeros(3)] * ns
+        ns = int(round((draw(static_s) + (lead_s if k == 0 else 0.0)) * rate))
+        R_all.append(np.repeat(R.as_matrix()[None], ns, 0))
+        W_all.append(np.zeros((ns, 3)))
+        truth_iv.append((n0, n0 + ns))
+        n0 += ns
         if k + 1 < len(rots):
+            nm = int(round(draw(move_s) * rate))
             r = (R.inv() * rots[k + 1]).as_rotvec()          # body-frame rotation vector
             pos = _smooth(nm)
-            for i in range(nm):
-                R_all.append((R * Rotation.from_rotvec(pos[i] * r)).as_matrix())
-                W_all.append(r * (pos[i + 1] - pos[i]) * rate)   # exact: exp(ω Δt) takes sample i to i+1
-    Rm = np.array(R_all)
+            R_all.append((R * Rotation.from_rotvec(pos[:nm, None] * r)).as_matrix())
+            W_all.append(np.diff(pos)[:, None] * r * rate)   # exact: exp(ω Δt) takes sample i to i+1
+            n0 += nm
+    Rm = np.concatenate(R_all)
     a = np.einsum("nji,j->ni", Rm, np.array([0.0, 0.0, G]))    # Rᵀ g_up
-    w = np.array(W_all)
+    w = np.concatenate(W_all)
     n = len(a)
     f = a @ truth["acc_M"].T + truth["acc_b"] + acc_noise * rng.standard_normal((n, 3))
     g = w @ truth["gyr_M"].T + truth["gyr_b"] + gyr_noise * rng.standard_normal((n, 3))
-    return Recording(t=np.arange(n) / rate, gyr=g, acc=f, temp=temp, name="sim")
+    return Recording(t=np.arange(n) / rate, gyr=g, acc=f, temp=temp, name="sim", extras={"true_intervals": truth_iv})
 
 
 def axis_rotations(axis: int, n: int):

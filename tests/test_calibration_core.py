@@ -74,7 +74,7 @@ def truth():
 def test_refuses_single_pose(truth):
     rng = np.random.default_rng(2)
     rec = session(rng, truth, n_poses=1, static_s=30.0)
-    with pytest.raises(CalibrationError, match=r"at most 1 found.*orientations"):
+    with pytest.raises(CalibrationError, match=r"at most 1 static pose.*orientations"):
         multipose(rec, g=G, with_gyro=False)
 
 
@@ -107,3 +107,95 @@ def test_cli_refusal_is_one_line(tmp_path, capsys, truth):
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "orientations" in err[0]
     assert not (tmp_path / "c.toml").exists()
+
+
+# ----------------------------------------------------------------------------------------------- D8, D17 (issue 16)
+def _write_calib(path, **fields):
+    write_toml(path, {"calibration": {k: np.asarray(v, float) for k, v in fields.items()}})
+    return path
+
+
+MIRRORED = np.diag([1.0, 1.0, -1.0]) @ (np.eye(3) + 0.01)          # one axis flipped: det < 0
+NEAR_SINGULAR = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.999, 0.02]])   # z axis ~ y axis
+
+
+def test_matrix_check_reports_det_condition_and_identity_distance(tmp_path):
+    from acs_jax.calibration.io import check_matrices, read_calibration
+
+    M = np.array([[1.02, 0.01, -0.02], [0.0, 0.98, 0.015], [0.0, 0.0, 1.01]])
+    p = _write_calib(tmp_path / "ok.toml", acc_M=M)
+    calib, check = read_calibration(p)
+    assert check["acc_M"]["det"] == pytest.approx(np.linalg.det(M))
+    assert check["acc_M"]["cond"] == pytest.approx(np.linalg.cond(M))
+    assert check["acc_M"]["identity_deviation"] == pytest.approx(0.02)
+    assert check["gyr_M"] == {"det": 1.0, "cond": 1.0, "identity_deviation": 0.0} and check["notes"] == []
+    # a calibration for raw counts is far from the identity: accepted, with a note
+    far = check_matrices(dataclasses.replace(Calibration.identity(), gyr_M=jnp.eye(3) * 6258.0))
+    assert far["gyr_M"]["cond"] == pytest.approx(1.0) and "far from the identity" in far["notes"][0]
+
+
+@pytest.mark.parametrize("name, M, what", [("acc_M", MIRRORED, "mirrored"), ("gyr_M", NEAR_SINGULAR, "near-singular"),
+                                           ("mag_M", -np.eye(3), "mirrored")])
+def test_mirrored_and_near_singular_matrices_are_refused_unless_forced(tmp_path, name, M, what):
+    p = _write_calib(tmp_path / "bad.toml", **{name: M})
+    with pytest.raises(CalibrationError, match=rf"^{p}: \[calibration\] {name} is {what}.*--force-calib") as e:
+        load_calibration(p)
+    assert "\n" not in str(e.value)
+    c = load_calibration(p, jnp.float32, force=True)
+    np.testing.assert_allclose(np.asarray(getattr(c, name)), M, rtol=1e-6)
+
+
+@pytest.mark.parametrize("M", [np.diag([1.0, 1.0, 0.0]), np.ones((3, 3)), np.full((3, 3), np.nan)])
+def test_singular_matrix_is_refused_on_load_even_when_forced(tmp_path, M):
+    p = _write_calib(tmp_path / "sing.toml", acc_M=M)
+    for force in (False, True):
+        with pytest.raises(CalibrationError, match=rf"^{p}: \[calibration\] acc_M (is singular|has NaN)"):
+            load_calibration(p, force=force)
+
+
+def test_cli_refuses_a_bad_calibration_before_the_run(tmp_path, capsys):
+    from acs_jax.cli.main import main
+    from conftest import FIXTURES
+
+    fix = FIXTURES / "broad_02_excerpt.csv"
+    mir = _write_calib(tmp_path / "mirrored.toml", acc_M=MIRRORED)
+    sing = _write_calib(tmp_path / "singular.toml", gyr_M=np.diag([1.0, 0.0, 1.0]))
+    for p, extra, what in ((mir, [], "acc_M is mirrored"), (sing, ["--force-calib"], "gyr_M is singular")):
+        rc = main(["estimate", str(fix), "--calib", str(p), "--out", str(tmp_path / "o.csv")] + extra)
+        err = capsys.readouterr().err.strip().splitlines()
+        assert rc == 2 and len(err) == 1 and str(p) in err[0] and what in err[0], err
+        assert not (tmp_path / "o.csv").exists()
+    from acs_jax.cli.common import load_calib
+
+    c = load_calib(str(mir), force=True)                          # forced: used, with a note
+    assert np.asarray(c.acc_M)[2, 2] < 0 and "forced: acc_M is mirrored" in capsys.readouterr().err
+
+
+def test_loading_and_applying_a_valid_calibration_warns_nothing(tmp_path, recwarn):
+    """D17: no JAX 'float64 not available' UserWarning when x64 is off (the default of every CLI run)."""
+    import warnings
+
+    rng = np.random.default_rng(3)
+    with jax.enable_x64(True):
+        c = _random_calib(rng)
+        save_calibration(tmp_path / "c.toml", c)
+    warnings.simplefilter("always")
+    assert not jax.config.jax_enable_x64
+    from acs_jax.cli.common import load_calib
+
+    for cal in (load_calib(str(tmp_path / "c.toml")), load_calibration(tmp_path / "c.toml", jnp.float64),
+                Calibration.identity(jnp.float64), c.astype(jnp.float64)):
+        x = jnp.ones((4, 3), jnp.float32)
+        g, a, m = correct(cal, x, x, x, jnp.full(4, 30.0, jnp.float32))
+        assert a.dtype == jnp.float32 and np.all(np.isfinite(np.asarray(a)))
+    assert [str(w.message) for w in recwarn.list] == []
+
+
+def test_calibration_does_not_import_the_simulator():
+    """acs_jax.calibration sits below acs_jax.sim (issue 14): importing it must not pull the simulator in."""
+    import subprocess
+    import sys
+
+    code = "import sys, acs_jax.calibration, acs_jax.calibration.io; print(any(m.startswith('acs_jax.sim') for m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
+    assert out == "False"

@@ -103,14 +103,38 @@ def test_cli_ferraris_and_apply(tmp_path):
 
 
 @needs_data(IMU_TK, "imu_tk/xsens_gyro.mat")
-def test_imu_tk_multipose_residual_drops_20x():
+def test_imu_tk_multipose_finds_all_38_poses_and_residual_drops_20x():
+    """Defaults only (no initial static period named): the window and noise level come from the session."""
     from acs_jax.io.imu_tk import GRAVITY, load_imu_tk
 
     rec = load_imu_tk(data_root() / "imu_tk")
     with jax.enable_x64(True):
-        acc, gyr, rep = multipose(rec, g=GRAVITY, init=50.0, dtype=jnp.float64)
+        acc, gyr, rep = multipose(rec, g=GRAVITY, dtype=jnp.float64, expected=38)
     rms = float(acc.extra["gravity_norm_rms"])
-    assert rep["n_poses"] >= 30 and rep["min_eigenvalue"] > 0.1
-    assert rms <= 0.02
+    assert rep["n_poses"] == 38 and rep["warnings"] == [] and rep["min_eigenvalue"] > 0.1
+    # the same 38 at every threshold of the sweep: the detection does not hinge on one k
+    assert {n for n, _ in rep["sweep"].values()} == {38}
+    assert min(rep["durations_s"]) > 3.0 and rep["durations_s"][0] > 45.0      # the first ~50 s are static
+    assert rms <= 0.002
     assert rep["baseline_gravity_norm_rms"] / rms >= 20
     assert float(gyr.rms) < 0.02 and not gyr.warning     # gravity directions after integrating the gyro, unit vectors
+
+
+@needs_data(IMUCAL, SECTIONS)
+def test_imucal_static_faces_are_detected_and_turns_are_not():
+    """The detector on imucal's Ferraris session: each of the six hand-labelled faces lies inside one detected pose,
+    and no detected pose overlaps one of the three turns."""
+    from acs_jax.calibration.static import find_poses
+    from acs_jax.io.imucal import load_imucal, load_sections
+
+    rec = load_imucal(data_root() / IMUCAL, rate=102.4)
+    sec = load_sections(data_root() / SECTIONS)
+    for k in (2.0, 4.0, 16.0):
+        det = find_poses(rec.acc, 102.4, rec.gyr, k=k)
+        for f in FACES:
+            a, b = sec[f]
+            inside = [(s, e) for s, e in det.intervals if s <= a + 0.05 * (b - a) and e >= b - 0.05 * (b - a)]
+            assert len(inside) == 1, (k, f, det.intervals)
+        for t in TURNS:
+            a, b = sec[t]
+            assert not [(s, e) for s, e in det.intervals if s < b and e > a], (k, t)

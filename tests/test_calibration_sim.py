@@ -42,9 +42,9 @@ def sim_session():
 @pytest.mark.parametrize("dtype", ["float32", "float64"])
 def test_multipose_acc_recovers_truth(sim_session, dtype):
     truth, rec = sim_session
-    iv = detect_static(rec.acc, 100.0, window=1.0, k=4.0, init=2.0)
+    iv = detect_static(rec.acc, 100.0, rec.gyr)
     assert len(iv) == 40
-    poses = poses_from_intervals(rec.acc, rec.gyr, iv, trim=0.5, rate=100.0)
+    poses = poses_from_intervals(rec.acc, rec.gyr, iv)
     with jax.enable_x64(dtype == "float64"):
         res = multipose_acc(poses.acc_mean, g=G, dtype=getattr(jnp, dtype))
         assert res.calibration.acc_M.dtype == getattr(jnp, dtype)
@@ -56,7 +56,7 @@ def test_multipose_acc_recovers_truth(sim_session, dtype):
 def test_multipose_session_gyro_recovers_truth(sim_session):
     truth, rec = sim_session
     with jax.enable_x64(True):
-        acc, gyr, rep = multipose(rec, g=G, window=1.0, init=2.0, ks=(3, 6))
+        acc, gyr, rep = multipose(rec, g=G, ks=(3, 6))
         assert rep["n_poses"] == 40
         check_3sigma([(gyr.calibration.gyr_M, gyr.std.gyr_M, truth["gyr_M"]),
                       (gyr.calibration.gyr_b, gyr.std.gyr_b, truth["gyr_b"])])

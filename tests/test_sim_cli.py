@@ -112,7 +112,7 @@ def test_reproduce_paper_quick_writes_summary(tmp_path):
 
 def test_compass_2axis_recovers_offset_and_soft_iron():
     """Analytic ellipse m = M h + c (M symmetric, det 1, c = (3, −7) µT) plus noise: the fit finds M and c."""
-    from acs_jax.calibration.procedures import compass_2axis
+    from acs_jax.sim.calibration_procedures import compass_2axis
 
     th = np.linspace(0.0, 4 * np.pi, 800)
     rng = np.random.default_rng(0)

@@ -16,17 +16,21 @@
   body frame, so ``M_a`` is parameterised **upper-triangular** (6 + 3 bias = 9 parameters):
   the body z axis is the sensor's z axis and the body y axis lies in the sensor's y–z plane.
   Solved by an optimistix least-squares solver (default Levenberg–Marquardt) in units
-  normalised by an axis-aligned ellipsoid initial fit, then mapped back.
+  normalised by an axis-aligned ellipsoid initial fit, then mapped back. ``extra["param_cov"]``
+  is the full 9×9 covariance of ``(acc_b, upper acc_M row-major)`` (the multi-pose gyro fit
+  propagates it).
 """
 
 from __future__ import annotations
 
+import jax
+import jax.flatten_util
 import jax.numpy as jnp
 import numpy as np
 
 from acs_jax.calibration.errors import CalibrationError
 from acs_jax.calibration.linear import fit_affine
-from acs_jax.calibration.lsq import bucket, conditioning_warning, solve
+from acs_jax.calibration.lsq import bucket, conditioning_warning, covariance, solve
 from acs_jax.calibration.model import Calibration, correct_acc
 from acs_jax.calibration.result import FitResult, with_fields, zeros_like_calibration
 from acs_jax.calibration.static import require_coverage
@@ -150,9 +154,30 @@ def _pad_poses(fn, dtype):
     return jnp.asarray(f, dtype), jnp.asarray(w, dtype)
 
 
+def _propagated(theta, fn, sem_n, J, r, P, p: int = 9):
+    """Covariance (normalised units) propagated from the pose-mean noise, PDG-scaled by the residuals."""
+    M = np.asarray(_upper(theta["m"]), np.float64)
+    a = np.linalg.solve(M, (np.asarray(fn, np.float64) - np.asarray(theta["b"], np.float64)).T).T
+    u = a / np.linalg.norm(a, axis=1, keepdims=True)
+    gk = u @ np.linalg.inv(M)                                   # ∂‖a_k‖/∂f_k
+    var_r = np.sum(gk**2 * sem_n**2, axis=1)                   # (P,)
+    J = np.asarray(J, np.float64)
+    A = np.linalg.pinv(J.T @ J)
+    cov = A @ (J.T * var_r) @ J @ A
+    chi2 = float(np.sum(np.asarray(r, np.float64) ** 2 / np.maximum(var_r, 1e-300)))
+    return cov * max(1.0, chi2 / (P - p)) if P > p else cov
+
+
 def multipose_acc(acc_means, g: float = G_DEFAULT, base: Calibration | None = None, dtype=jnp.float64, solver=None,
-                  source: str = "session", check: bool = True) -> FitResult:
-    """Gravity-norm fit over ``P ≥ 9`` static pose means (reading units); see module docstring."""
+                  source: str = "session", check: bool = True, sem=None) -> FitResult:
+    """Gravity-norm fit over ``P ≥ 9`` static pose means (reading units); see module docstring.
+
+    ``sem`` (P, 3): standard errors of the pose means. Without it the standard deviations
+    are residual-based (``σ̂² (JᵀJ)⁻¹``, nothing at all for exactly 9 poses); with it the
+    covariance is propagated from the pose-mean noise, ``A⁻¹ Jᵀ diag(Var r) J A⁻¹``, and
+    scaled by ``max(1, χ²/(P − 9))`` when the residuals are larger than that noise explains
+    (model errors), as the PDG scale factor does.
+    """
     means = np.asarray(acc_means, np.float64).reshape(-1, 3)
     cov_rep = require_coverage(means, source) if check else {}
     c0, r0 = axis_aligned_ellipsoid(means) if len(means) >= 6 else (np.zeros(3), np.full(3, g))
@@ -171,7 +196,21 @@ def multipose_acc(acc_means, g: float = G_DEFAULT, base: Calibration | None = No
     stdc = with_fields(zeros_like_calibration(base), acc_M=sM, acc_b=sb)
     res = _norm_residual(theta, args)[: len(means)]
     rms = jnp.sqrt(jnp.mean(res**2))
-    extra = {"gravity_norm": gravity_norms(calib, means), "gravity_norm_rms": rms}
+    # full covariance in physical units, parameters (acc_b, upper acc_M row-major): M_ij = s0_i m_ij, b = s0 b_n + c0
+    cov_n, _, _, J = covariance(_norm_residual, theta, args, jnp.asarray(len(means), dtype))
+    if sem is not None and np.all(np.isfinite(sem)):
+        cov_n = _propagated(theta, fpad[: len(means)], np.asarray(sem, np.float64) / s0, J[: len(means)],
+                            np.asarray(_norm_residual(theta, args)[: len(means)]), len(means))
+        sd = np.sqrt(np.maximum(np.diag(cov_n), 0.0))
+        _, unravel = jax.flatten_util.ravel_pytree(theta)
+        std = unravel(jnp.asarray(sd, dtype))
+        sM = S[:, None] * _upper(std["m"])
+        sb = S * std["b"]
+        stdc = with_fields(zeros_like_calibration(base), acc_M=sM, acc_b=sb)
+        cov_n = jnp.asarray(cov_n, dtype)
+    D = jnp.concatenate([S, S[_IU[0]]])
+    extra = {"gravity_norm": gravity_norms(calib, means), "gravity_norm_rms": rms,
+             "param_cov": D[:, None] * cov_n * D[None, :]}
     if cov_rep:
         extra["min_eigenvalue"] = jnp.asarray(cov_rep["min_eigenvalue"])
         extra["max_gap_deg"] = jnp.asarray(cov_rep["max_gap_deg"])

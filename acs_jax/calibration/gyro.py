@@ -26,7 +26,7 @@ import numpy as np
 
 from acs_jax.calibration.errors import CalibrationError
 from acs_jax.calibration.linear import fit_affine
-from acs_jax.calibration.lsq import bucket, conditioning_warning, solve
+from acs_jax.calibration.lsq import bucket, conditioning_warning, covariance, solve
 from acs_jax.calibration.model import Calibration, correct_acc
 from acs_jax.calibration.result import FitResult, with_fields, zeros_like_calibration
 from acs_jax.rotation import quat_exp, quat_identity, quat_mul, quat_normalize, quat_rotate_inv
@@ -146,18 +146,28 @@ def _motions(gyr, t, intervals):
 
 
 def multipose_gyr(gyr, t, intervals, acc_calib: Calibration, acc_means, base: Calibration | None = None,
-                  dtype=jnp.float64, solver=None, scale_grid=np.logspace(-1, 1, 41)) -> FitResult:
+                  dtype=jnp.float64, solver=None, scale_grid=np.logspace(-1, 1, 41), acc_cov=None,
+                  acc_sem=None) -> FitResult:
     """Tedaldi's gyro fit from the rotations between consecutive static poses (see module docstring).
 
     ``acc_calib`` corrects the pose means ``acc_means`` to gravity directions; ``gyr`` (N, 3),
     ``t`` (N,) the whole recording; ``intervals`` the static poses in time order.
+
+    Standard deviations: the residual-based ``σ̂² (JᵀJ)⁻¹`` treats the residuals as white, but
+    each gravity direction enters two residuals and all of them share the accelerometer
+    calibration. With ``acc_cov`` (the accelerometer fit's ``extra["param_cov"]``, upper-triangular
+    ``acc_M`` assumed) and ``acc_sem`` (P, 3) (standard errors of the pose means), the
+    covariance is also propagated, ``A⁻¹ Jᵀ Σ J A⁻¹`` with ``A = JᵀJ`` and
+    ``Σ = Σ_gyro + J_f Var(f) J_fᵀ + J_a Cov_a J_aᵀ`` (integrated gyro white noise; pose-mean
+    noise; accelerometer calibration; their correlation is neglected), and each parameter
+    reports the larger of the two standard deviations.
     """
     if len(intervals) < 3:
         raise CalibrationError(f"found {len(intervals)} static poses; the gyro fit without a rate table needs at least 3 "
                                "(better 20-40) poses joined by rotations about different axes")
     gyr = np.asarray(gyr, np.float64)
     t = np.asarray(t, np.float64)
-    b, sb, _ = static_bias(gyr, intervals)
+    b, sb, gsig = static_bias(gyr, intervals)
     w, d = _motions(gyr, t, intervals)
     u = np.asarray(correct_acc(acc_calib.astype(jnp.float64), jnp.asarray(acc_means, jnp.float64), acc_calib.temp_ref))
     u = u / np.linalg.norm(u, axis=1, keepdims=True)
@@ -171,9 +181,60 @@ def multipose_gyr(gyr, t, intervals, acc_calib: Calibration, acc_means, base: Ca
     grid = jnp.asarray(scale_grid, dtype)
     s0 = grid[jnp.argmin(_scan_scale(grid, args))]
     theta, std, s2, cond = solve(_gyr_residual, {"M": s0 * jnp.eye(3, dtype=dtype)}, args, solver, n_eff=3 * nm)
+    sM = std["M"]
+    if acc_cov is not None and acc_sem is not None:
+        cov = _propagated_cov(theta["M"], args, nm, np.asarray(acc_means, np.float64), acc_calib, acc_cov, acc_sem,
+                              gsig, d)
+        sM = jnp.maximum(sM, jnp.asarray(np.sqrt(np.maximum(np.diag(cov), 0.0)).reshape(3, 3), dtype))
     base = Calibration.identity(dtype) if base is None else base.astype(dtype)
     calib = with_fields(base, gyr_M=theta["M"], gyr_b=b)
-    stdc = with_fields(zeros_like_calibration(base), gyr_M=std["M"], gyr_b=sb)
+    stdc = with_fields(zeros_like_calibration(base), gyr_M=sM, gyr_b=sb)
     res = _residual_jit(theta, args)[: 3 * nm]
     return FitResult(calib, stdc, res, jnp.sqrt(jnp.mean(res**2)), cond, {"n_motions": jnp.asarray(nm)},
                      "multipose_gyr", conditioning_warning(float(cond), "multi-pose gyro fit"))
+
+
+_IU = np.triu_indices(3)
+
+
+def _skew(v):
+    z = jnp.zeros(v.shape[:-1], v.dtype)
+    x, y, w = v[..., 0], v[..., 1], v[..., 2]
+    return jnp.stack([jnp.stack([z, -w, y], -1), jnp.stack([w, z, -x], -1), jnp.stack([-y, x, z], -1)], -2)
+
+
+@eqx.filter_jit
+def _input_jacobians(M, w, dt, b0, f, Ma0, ba0):
+    """``(q, J_f, J_a)``: motion rotations and the residual's Jacobians in the pose means and acc parameters."""
+    nm = f.shape[0] - 1
+    q = integrate_rotation(jnp.linalg.inv(M), b0, w, dt)[:nm]
+
+    def r_of(f, ba, mu):
+        Ma = Ma0.at[_IU].set(mu)
+        a = jnp.linalg.solve(Ma, (f - ba).T).T
+        u = a / jnp.linalg.norm(a, axis=-1, keepdims=True)
+        return (quat_rotate_inv(q, u[:-1]) - u[1:]).ravel()
+
+    mu0 = Ma0[_IU]
+    Jf = jax.jacfwd(lambda x: r_of(x.reshape(-1, 3), ba0, mu0))(f.ravel())
+    Ja = jax.jacfwd(lambda p: r_of(f, p[:3], p[3:]))(jnp.concatenate([ba0, mu0]))
+    return q, Jf, Ja
+
+
+def _propagated_cov(M, args, nm, acc_means, acc_calib, acc_cov, acc_sem, gyr_sigma, d):
+    """Covariance (9, 9) of the flattened ``M_g`` propagated from gyro noise, pose-mean noise and ``acc_cov``."""
+    w, dt, u0, _, wt, b0 = args
+    dtype = M.dtype
+    q, Jf, Ja = _input_jacobians(M, w, dt, b0, jnp.asarray(acc_means, dtype), jnp.asarray(acc_calib.acc_M, dtype),
+                                 jnp.asarray(acc_calib.acc_b, dtype))
+    Jg = covariance(_gyr_residual, {"M": M}, args)[3][: 3 * nm]                  # (3nm, 9)
+    Jf, Ja, Jg = (np.asarray(x, np.float64) for x in (Jf, Ja, Jg))
+    Sig = Jf @ np.diag(np.asarray(acc_sem, np.float64).ravel() ** 2) @ Jf.T + Ja @ np.asarray(acc_cov, np.float64) @ Ja.T
+    # integrated white gyro noise: a rotation error δ moves the residual by [v]ₓ δ (v the rotated direction)
+    v = np.asarray(quat_rotate_inv(q, u0[:nm]), np.float64)
+    s2 = (np.asarray(d[:nm], np.float64) ** 2).sum(1)[:, None] * np.asarray(gyr_sigma, np.float64) ** 2   # (nm, 3)
+    K = np.asarray(_skew(jnp.asarray(v)), np.float64)
+    for k in range(nm):
+        Sig[3 * k:3 * k + 3, 3 * k:3 * k + 3] += K[k] @ np.diag(s2[k]) @ K[k].T
+    A = np.linalg.pinv(Jg.T @ Jg)
+    return A @ Jg.T @ Sig @ Jg @ A

@@ -42,6 +42,10 @@ class Calibration(eqx.Module):
 
     @classmethod
     def identity(cls, dtype=jnp.float32, temp_degree: int = 2) -> "Calibration":
+        """No correction. ``dtype`` float64 gives float32 when JAX's x64 mode is off (no warning)."""
+        import jax
+
+        dtype = jax.dtypes.canonicalize_dtype(dtype)
         eye = jnp.eye(3, dtype=dtype)
         z3 = jnp.zeros(3, dtype=dtype)
         zk = jnp.zeros((3, temp_degree), dtype=dtype)
@@ -50,6 +54,7 @@ class Calibration(eqx.Module):
     def astype(self, dtype) -> "Calibration":
         import jax
 
+        dtype = jax.dtypes.canonicalize_dtype(dtype)
         return jax.tree.map(lambda a: jnp.asarray(a, dtype=dtype), self)
 
 

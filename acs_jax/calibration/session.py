@@ -8,7 +8,7 @@ import numpy as np
 from acs_jax.calibration.accel import G_DEFAULT, multipose_acc, six_position
 from acs_jax.calibration.errors import CalibrationError
 from acs_jax.calibration.gyro import full_turns, multipose_gyr
-from acs_jax.calibration.static import coverage, sweep
+from acs_jax.calibration.static import DEFAULT_KS, DEFAULT_MIN_POSE_S, MIN_SEPARATION_DEG, pose_report, sweep
 
 __all__ = ["face_means", "ferraris", "multipose", "FACES", "TURNS"]
 
@@ -46,22 +46,33 @@ def ferraris(rec, sections: dict, g: float = G_DEFAULT, angle_deg: float = 360.0
     return acc, gyr
 
 
-def multipose(rec, g: float = G_DEFAULT, window: float = 2.0, init: float | None = None, ks=tuple(range(1, 11)),
-              dtype=jnp.float64, with_gyro: bool = True):
-    """``(acc_result, gyr_result | None, report)`` from one continuous recording (Tedaldi et al. 2014)."""
+def multipose(rec, g: float = G_DEFAULT, min_pose_s: float = DEFAULT_MIN_POSE_S, window: float | None = None,
+              ks=DEFAULT_KS, dtype=jnp.float64, with_gyro: bool = True, expected: int | None = None,
+              min_separation_deg: float = MIN_SEPARATION_DEG):
+    """``(acc_result, gyr_result | None, report)`` from one continuous recording (Tedaldi et al. 2014).
+
+    Static poses are detected with a window and noise level taken from the session
+    (:mod:`acs_jax.calibration.static`): ``min_pose_s`` is the shortest pose to accept,
+    ``window`` (s) overrides the detector window, ``expected`` the number of poses recorded
+    (a warning when another number is found). ``report`` is :func:`~acs_jax.calibration.static.pose_report`
+    (poses, durations, rejected candidates and why, coverage, condition numbers, warnings)
+    plus ``baseline_gravity_norm_rms`` (the poses' gravity-norm RMS before calibration).
+    """
     src = rec.source or rec.name
     bad = ~(np.all(np.isfinite(rec.acc), 1) & np.all(np.isfinite(rec.gyr), 1))
     if bad.any():
         raise CalibrationError(f"{src}: {int(bad.sum())} row(s) with NaN/inf samples (first at row {int(np.argmax(bad))}); "
                                "remove them or re-record: the static detector needs a continuous recording")
     rate = rec.sample_rate
-    k, poses, acc = sweep(rec.acc, rec.gyr, rate, lambda p: multipose_acc(p.acc_mean, g=g, dtype=dtype, source=src),
-                          ks=ks, window=window, init=init)
-    rep = coverage(poses.acc_mean)
-    rep.update({"threshold_multiple": k, "window_s": window, "intervals": [list(i) for i in poses.intervals],
-                "baseline_gravity_norm_rms": float(np.sqrt(np.mean((np.linalg.norm(poses.acc_mean, axis=1) - g) ** 2)))})
+    sw = sweep(rec.acc, rec.gyr, rate, lambda p: multipose_acc(p.acc_mean, g=g, dtype=dtype, source=src, sem=p.acc_sem), ks=ks,
+               min_pose_s=min_pose_s, window=window, min_separation_deg=min_separation_deg, source=src)
+    poses, acc = sw.poses, sw.fit
     gyr = None
     if with_gyro:
+        _, sem = face_means(rec.acc, poses.intervals)
         gyr = multipose_gyr(rec.gyr, rec.t, poses.intervals, acc.calibration, poses.acc_mean, base=acc.calibration,
-                            dtype=dtype)
+                            dtype=dtype, acc_cov=acc.extra["param_cov"], acc_sem=sem)
+    rep = pose_report(sw.detection, poses.acc_mean, (acc, gyr), expected)
+    rep["baseline_gravity_norm_rms"] = float(np.sqrt(np.mean((np.linalg.norm(poses.acc_mean, axis=1) - g) ** 2)))
+    rep["sweep"] = {f"{k:g}": [n, s] for k, (n, s) in sw.scores.items()}
     return acc, gyr, rep

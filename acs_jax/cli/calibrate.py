@@ -66,10 +66,21 @@ def _common(p, gravity=True):
     p.add_argument("--out", required=True, help="calibration TOML to write")
 
 
-def _static_opts(p):
-    p.add_argument("--window", type=float, default=2.0, help="static-detector window in s (default 2)")
-    p.add_argument("--init", type=float, default=None, help="length in s of the initial static period that sets the "
-                   "detector's base variance (default: 5th percentile of the whole recording)")
+def _static_opts(p, min_pose=True):
+    if min_pose:
+        p.add_argument("--min-pose-s", type=float, default=1.5, metavar="S",
+                       help="shortest static pose to accept, in s (default 1.5); the detector window is a third of it")
+        p.add_argument("--poses", type=int, default=None, metavar="N",
+                       help="number of poses recorded: warn when another number is found")
+    p.add_argument("--window", type=float, default=None, help="static-detector window in s (default: from "
+                   "--min-pose-s, or a third of --min-duration)")
+    p.add_argument("--init", type=float, default=None, help=argparse.SUPPRESS)   # pre-issue-16 option, ignored
+
+
+def _init_note(args):
+    if getattr(args, "init", None) is not None:
+        print("note: --init is ignored: the detector's noise level is now estimated from the whole session",
+              file=sys.stderr)
 
 
 def register(subparsers):
@@ -111,7 +122,7 @@ def register(subparsers):
     t.add_argument("--degree", type=int, default=2, help="polynomial degree (default 2)")
     t.add_argument("--temp-ref", type=float, default=None, help="reference temperature in °C (default: sweep mean)")
     t.add_argument("--min-duration", type=float, default=5.0, help="shortest static segment in s (default 5)")
-    _static_opts(t)
+    _static_opts(t, min_pose=False)
     _common(t, gravity=False)
     t.set_defaults(func=_cli(_temperature))
 
@@ -250,7 +261,7 @@ def _finish(args, calib, results, report_extra=None, lines=()):
 def _accel(args):
     from acs_jax.calibration import multipose_acc, six_position
     from acs_jax.calibration.session import FACES
-    from acs_jax.calibration.static import coverage, sweep
+    from acs_jax.calibration.static import pose_report, report_lines, sweep
 
     dt = _dtype(args)
     rec = load_input(args)
@@ -265,21 +276,22 @@ def _accel(args):
         res = six_position(means, names, g=g, base=base, dtype=dt, source=str(args.input), method=args.six_method, sem=sem)
         rep = {"gravity_norm_rms": float(res.extra["gravity_norm_rms"])}
     else:
-        k, poses, res = sweep(rec.acc, rec.gyr, rec.sample_rate,
-                              lambda p: multipose_acc(p.acc_mean, g=g, base=base, dtype=dt, source=str(args.input)),
-                              window=args.window, init=args.init)
-        means = poses.acc_mean
-        rep = coverage(means) | {"threshold_multiple": k, "gravity_norm_rms": float(res.extra["gravity_norm_rms"])}
+        _init_note(args)
+        sw = sweep(rec.acc, rec.gyr, rec.sample_rate,
+                   lambda p: multipose_acc(p.acc_mean, g=g, base=base, dtype=dt, source=str(args.input), sem=p.acc_sem),
+                   min_pose_s=args.min_pose_s, window=args.window, source=str(args.input))
+        res, means = sw.fit, sw.poses.acc_mean
+        rep = pose_report(sw.detection, means, (res,), args.poses)
+        rep["gravity_norm_rms"] = float(res.extra["gravity_norm_rms"])
     calib = _merge(base, res, ("acc_M", "acc_b"))
     if args.plot:
         from acs_jax.calibration.plots import plot_gravity_norms
 
         plot_gravity_norms(args.plot, means, calib, g)
-    lines = [f"gravity-norm RMS over {len(means)} poses: {rep['gravity_norm_rms']:.4g} m/s^2"]
-    if "n_poses" in rep:
-        lines.append(f"poses {rep['n_poses']}, min scatter eigenvalue {rep['min_eigenvalue']:.3f}, "
-                     f"largest gap {rep['max_gap_deg']:.0f} deg")
-    return _finish(args, calib, [res], {"poses": {k: v for k, v in rep.items() if k != "weak_axis"}}, lines)
+    lines = report_lines(rep) if "n_poses" in rep else []
+    lines.append(f"gravity-norm RMS over {len(means)} poses: {rep['gravity_norm_rms']:.4g} m/s^2")
+    return _finish(args, calib, [res], {"poses": _toml_report(rep)} if "n_poses" in rep else
+                   {"poses": {"gravity_norm_rms": rep["gravity_norm_rms"]}}, lines)
 
 
 def _gyro(args):
@@ -287,6 +299,7 @@ def _gyro(args):
 
     from acs_jax.calibration import full_turns, rate_table
     from acs_jax.calibration.session import FACES, TURNS, multipose
+    from acs_jax.calibration.static import report_lines
 
     dt = _dtype(args)
     rec = load_input(args)
@@ -307,7 +320,11 @@ def _gyro(args):
         res = full_turns(rec.gyr, rec.t, [s[k] for k in TURNS], static, angle_deg=args.turn_angle, base=base, dtype=dt)
     else:
         g = _gravity(args, rec)
-        acc, res, _ = multipose(rec, g=g, window=args.window, init=args.init, dtype=dt)
+        _init_note(args)
+        acc, res, rep = multipose(rec, g=g, min_pose_s=args.min_pose_s, window=args.window, dtype=dt,
+                                  expected=args.poses)
+        for line in report_lines(rep):
+            print(line, file=sys.stderr)
         print("note: the gravity directions come from an accelerometer fit on the same poses (written too only by "
               "'calibrate multipose')", file=sys.stderr)
     calib = _merge(base, res, ("gyr_M", "gyr_b"))
@@ -349,7 +366,8 @@ def _temperature(args):
     if rec.temp is None:
         raise CLIError(f"{args.input}: recording has no temperature column")
     base = _base(args, dt)
-    iv = detect_static(rec.acc, rec.sample_rate, window=args.window, init=args.init, min_duration=args.min_duration)
+    _init_note(args)
+    iv = detect_static(rec.acc, rec.sample_rate, gyr=rec.gyr, window=args.window, min_pose_s=args.min_duration)
     if not iv:
         raise CLIError(f"{args.input}: no static segment of {args.min_duration} s found; hold the sensor still while the "
                        "temperature changes")
@@ -385,12 +403,14 @@ def _ferraris(args):
 
 def _multipose(args):
     from acs_jax.calibration.session import multipose
+    from acs_jax.calibration.static import report_lines
 
     dt = _dtype(args)
     rec = load_input(args)
     g = _gravity(args, rec)
     base = _base(args, dt)
-    acc, gyr, rep = multipose(rec, g=g, window=args.window, init=args.init, dtype=dt)
+    _init_note(args)
+    acc, gyr, rep = multipose(rec, g=g, min_pose_s=args.min_pose_s, window=args.window, dtype=dt, expected=args.poses)
     calib = _merge(_merge(base, acc, ("acc_M", "acc_b")), gyr, ("gyr_M", "gyr_b"))
     if args.plot:
         from acs_jax.calibration.plots import plot_gravity_norms
@@ -398,12 +418,21 @@ def _multipose(args):
 
         p = poses_from_intervals(rec.acc, rec.gyr, rep["intervals"])
         plot_gravity_norms(args.plot, p.acc_mean, calib, g)
-    small = {k: v for k, v in rep.items() if k not in ("intervals", "weak_axis", "eigenvalues")}
-    return _finish(args, calib, [acc, gyr], {"poses": small},
-                   [f"{rep['n_poses']} static poses (threshold {rep['threshold_multiple']}x), min scatter eigenvalue "
-                    f"{rep['min_eigenvalue']:.3f}, largest gap {rep['max_gap_deg']:.0f} deg",
-                    f"gravity-norm RMS: {float(acc.extra['gravity_norm_rms']):.4g} m/s^2 "
-                    f"(nominal {rep['baseline_gravity_norm_rms']:.4g})"])
+    return _finish(args, calib, [acc, gyr], {"poses": _toml_report(rep)},
+                   report_lines(rep) + [f"gravity-norm RMS: {float(acc.extra['gravity_norm_rms']):.4g} m/s^2 "
+                                        f"(nominal {rep['baseline_gravity_norm_rms']:.4g})"])
+
+
+def _toml_report(rep):
+    """The pose report as TOML values: scalars and number lists, rejections counted by reason."""
+    from collections import Counter
+
+    out = {k: v for k, v in rep.items() if k not in ("intervals", "weak_axis", "eigenvalues", "rejected", "sweep",
+                                                     "condition", "warnings") and v is not None}
+    out["rejected"] = dict(Counter(x["reason"].split(":")[0].replace(" ", "_") for x in rep.get("rejected", [])))
+    out["condition"] = dict(rep.get("condition", {}))
+    out["warnings"] = list(rep.get("warnings", []))
+    return out
 
 
 def _apply(args):

@@ -44,7 +44,7 @@ def filter_source(args):
     a warm C run needs only their bytes)."""
     from acs_jax.api import FilterSource
 
-    calib = load_calib(args.calib) if getattr(args, "calib", None) else None
+    calib = load_calib(args.calib, getattr(args, "force_calib", False)) if getattr(args, "calib", None) else None
     return FilterSource(getattr(args, "params", None), None, calib)
 
 

@@ -2,7 +2,7 @@
 
 :func:`reproduce` simulates one NESL-ARS unit (drawn from the preset's spread), records the
 five experiments with it, corrects the readings with a calibration — by default the paper's
-own procedures run on that unit (:func:`~acs_jax.calibration.procedures.paper_calibration`:
+own procedures run on that unit (:func:`~acs_jax.sim.calibration_procedures.paper_calibration`:
 a simulated six-position test for the accelerometer and a ±100 °/s rate table for the gyro,
 fitted as the paper did); ``calibrate=true_calibration`` uses the unit's *true* error
 parameters instead — runs the attitude filter (by default with ``configs/paper_nesl.toml``,
@@ -278,7 +278,7 @@ def reproduce(out_dir: str | Path, seed: int = 0, quick: bool = False, sensor: s
     """Run the five experiments; write figures, ``summary.json`` and ``summary.md`` to ``out_dir``.
 
     ``calibrate(errors, spec, key) -> Calibration`` estimates the unit's calibration; the
-    default is :func:`~acs_jax.calibration.procedures.paper_calibration` (the paper's
+    default is :func:`~acs_jax.sim.calibration_procedures.paper_calibration` (the paper's
     six-position and rate-table tests simulated with that unit and fitted), and
     :func:`true_calibration` uses the true errors. ``params_path`` defaults to
     :data:`PAPER_PARAMS` for the ``nesl_ars`` preset and to ``configs/default.toml`` for any
@@ -297,7 +297,7 @@ def reproduce(out_dir: str | Path, seed: int = 0, quick: bool = False, sensor: s
     key = jax.random.PRNGKey(seed)
     unit = draw_unit(spec, jax.random.fold_in(key, 0))
     if calibrate is None:
-        from acs_jax.calibration.procedures import paper_calibration as calibrate
+        from acs_jax.sim.calibration_procedures import paper_calibration as calibrate
     calib = calibrate(unit, spec, jax.random.fold_in(key, 1))
     method = {"paper_calibration":
               "paper's procedures (simulated six-position test, rate table and two-axis compass, fitted)",
