@@ -263,3 +263,16 @@ def test_describe_os_error():
     assert describe_os_error(OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), "/x/y.csv")) == \
         "/x/y.csv: No space left on device [ENOSPC]"
     assert describe_os_error(IsADirectoryError(errno.EISDIR, "Is a directory", "d")) == "d: Is a directory [EISDIR]"
+
+
+def test_every_command_refuses_out_over_input(rec_csv, tmp_path, capsys):
+    """The check runs in cli/main.py for every command with --out/--json (calibrate, tune …)."""
+    before = rec_csv.read_bytes()
+    cfg = tmp_path / "tune.toml"
+    cfg.write_text("[tune]\n")
+    for argv in (["calibrate", "apply", rec_csv, "--calib", tmp_path / "c.toml", "--out", rec_csv],
+                 ["tune", "--config", cfg, "--out", cfg],
+                 ["tune", "--config", cfg, "--json", cfg]):
+        assert _run(argv) == 2, argv
+        assert "refusing to overwrite an input" in _err_line(capsys), argv
+    assert rec_csv.read_bytes() == before and cfg.read_text() == "[tune]\n"

@@ -77,6 +77,20 @@ def describe_os_error(e: OSError) -> str:
     return f"{where}{what}" + (f" [{name}]" if name else "")
 
 
+def _refuse_outputs_over_inputs(args) -> None:
+    """Every command: ``--out``/``--json`` must not be (a hard link of) a file it reads (D1;
+    :func:`acs_jax.cli.common.refuse_output_over_input`)."""
+    outs = [(f"--{o}", getattr(args, o, None)) for o in ("out", "json")]
+    outs = [(o, v) for o, v in outs if isinstance(v, (str, os.PathLike))]
+    if not outs:
+        return
+    from acs_jax.cli.common import input_files, refuse_output_over_input
+
+    ins = input_files(args)
+    for opt, v in outs:
+        refuse_output_over_input(v, ins, opt)
+
+
 @contextlib.contextmanager
 def _sigint_flag():
     """While running a command: Ctrl-C records the interrupt (:func:`acs_jax.atomic.note_interrupt`)
@@ -125,6 +139,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         with _sigint_flag():
+            _refuse_outputs_over_inputs(args)
             rc = int(args.func(args) or 0)
             if interrupted():  # a Ctrl-C swallowed on the way: the run does not count
                 raise KeyboardInterrupt
