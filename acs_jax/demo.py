@@ -68,6 +68,13 @@ SIZES = {
     "quick": Sizes(n_train=2, n_eval=1, seconds=8.0, tune_steps=10, seg_len=256, calib_hold_s=4.0),
 }
 
+def filter_config():
+    """The filter's structure for the demo: the default :class:`~acs_jax.filter.config.FilterConfig` (9D)."""
+    from acs_jax.filter.config import FilterConfig
+
+    return FilterConfig(use_mag=True)
+
+
 C_TOL_DEG = 0.01  # the C firmware must equal the JAX filter to this angle (deg)
 START_S = 1.0  # s: the simulated robots stand still this long before walking (alignment time)
 
@@ -189,7 +196,8 @@ def tune(train: list[Recording], calib, sizes: Sizes, out_dir: Path, progress=No
                       use_mag=True)
     data = make_data(train, sizes.seg_len)
     spec = LossSpec(w_total=1.0, huber_deg=5.0, reduce="rmse")
-    trainer = Trainer(FilterParams.default(), calib, FreeSet(FREE), data, None, spec, s)
+    config = filter_config()
+    trainer = Trainer(FilterParams.default(), calib, FreeSet(FREE), data, None, spec, s, config=config)
     res = trainer.fit(progress=progress)
     params, _ = trainer.params_of(res.theta)
     h0, hb = res.history[0], next(h for h in res.history if h["step"] == res.best_step)
@@ -198,7 +206,7 @@ def tune(train: list[Recording], calib, sizes: Sizes, out_dir: Path, progress=No
             "train_total_rmse_deg_before": h0["train_rmse"][0], "train_total_rmse_deg_after": hb["train_rmse"][0]}
     path = out_dir / "tuned.toml"
     save_filter_params(path, params, extra_tables={"tuning": meta},
-                       header="acs_jax filter parameters tuned by `acs-jax demo` on simulated hexapod walks")
+                       header="acs_jax filter parameters tuned by `acs-jax demo` on simulated hexapod walks", config=config)
     changed = {n: {"default": float(np.asarray(FilterParams.default().value(n))), "tuned": float(np.asarray(params.value(n)))}
                for n in FREE}
     return params, {**meta, "path": str(path.resolve()), "params": changed}
@@ -206,12 +214,12 @@ def tune(train: list[Recording], calib, sizes: Sizes, out_dir: Path, progress=No
 
 # ------------------------------------------------------------------ 4. evaluate
 def _filter(params, recs: list[Recording], calib) -> list[np.ndarray]:
-    """Attitude (N, 4) body→ENU of each recording (one padded vmapped run)."""
-    from acs_jax.filter.inputs import stack_inputs
+    """Attitude (N, 4) body→ENU of each recording (one padded batch, vmap of the scan driver)."""
+    from acs_jax.batch.data import make_batch
     from acs_jax.filter.run import run_batch
+    from acs_jax.filter.scan import Quaternions
 
-    out = run_batch(params, stack_inputs(recs), calib)
-    q = np.asarray(out.q, np.float64)
+    q = np.asarray(run_batch(params, filter_config(), make_batch(recs).inputs(), calib, reducer=Quaternions()), np.float64)
     return [q[i, :r.n] for i, r in enumerate(recs)]
 
 
@@ -351,10 +359,12 @@ def export(params, calib, rec: Recording, out_dir: Path, q_jax: np.ndarray):
     fw = out_dir / "firmware"
     rate = 1.0 / float(np.median(np.diff(rec.t)))
     tuned = out_dir / "tuned.toml"
+    config = filter_config()
     files = ex.export_firmware(params, fw, calib, source=tuned if tuned.exists() else None,
-                               extra_sources=[out_dir / "calib.toml"] if tuned.exists() else [], rate_hz=rate)
+                               extra_sources=[out_dir / "calib.toml"] if tuned.exists() else [], rate_hz=rate,
+                               config=config)
     lib = host.build_host(fw)
-    cf = host.CFilter(lib, use_mag=True)
+    cf = host.CFilter(lib, use_mag=config.use_mag, correct_every=config.correct_every)
     x = to_inputs(rec)
     q_c, _ = cf.run(np.asarray(x.gyr), np.asarray(x.acc), np.asarray(x.mag), np.asarray(x.temp), np.asarray(x.dt))
     ang = np.rad2deg(quat_angle(np.asarray(q_c, np.float64), np.asarray(q_jax, np.float64)))

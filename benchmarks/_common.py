@@ -36,9 +36,8 @@ def synthetic_chunk(P: int, R: int, Tc: int, seed: int = 0):
     import jax
     import jax.numpy as jnp
 
-    from acs_jax.batch.data import Reference
     from acs_jax.batch.kernel import init_grid
-    from acs_jax.filter import FilterParams, Inputs
+    from acs_jax.filter import FilterParams, Inputs, Reference
 
     rng = np.random.default_rng(seed)
     f32 = np.float32

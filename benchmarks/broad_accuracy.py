@@ -46,16 +46,14 @@ def nwu_to_enu(q):
 
 
 def ours(recs, params_path, use_mag):
-    import jax.numpy as jnp
+    """The file's parameters and [config] (9D/6D from ``use_mag``), all trials in one
+    streamed batch (``acs_jax.batch.run_quats``: vmap of the scan driver)."""
+    from acs_jax.batch import make_batch, run_quats
+    from acs_jax.config import load_filter
 
-    from acs_jax.config import load_filter_params
-    from acs_jax.filter import run_batch, stack_inputs
-
-    p = load_filter_params(params_path)
-    x = stack_inputs(recs)
-    q = np.asarray(run_batch(p, x, use_mag=use_mag).q, dtype=np.float64)
-    del jnp
-    return [q[k, : r.n] for k, r in enumerate(recs)]
+    p, config = load_filter(params_path)
+    q = np.asarray(run_quats(p, config.replace(use_mag=use_mag), make_batch(recs), progress=False), dtype=np.float64)
+    return [q[: r.n, k] for k, r in enumerate(recs)]
 
 
 def vqf_online(rec, use_mag):

@@ -35,14 +35,13 @@ def main(argv=None):
     ap.add_argument("--json", default=None, help="write results as JSON here")
     a = ap.parse_args(argv)
 
-    from acs_jax.filter.core import init, step
+    from acs_jax.config import load_filter
     from acs_jax.filter.params import FilterParams
     from acs_jax.io.broad import load_broad
-    from acs_jax.tune.losses import LossSpec
-    from acs_jax.tune.madgwick import MadgwickParams, madgwick_init, madgwick_step
+    from acs_jax.tune.losses import LossSpec, reduce_losses, sample_loss
+    from acs_jax.tune.madgwick import MadgwickParams, madgwick_run
     from acs_jax.tune.objective import dataset_loss, make_data
     from acs_jax.tune.search import grid_search, quasi_newton
-    from acs_jax.config import load_filter_params
 
     root = Path(os.environ.get("ACS_JAX_DATA", Path(__file__).resolve().parents[1] / ".." / "shared" / "data"))
     files = sorted(f for f in glob.glob(str(root / "broad" / "*")) if f.endswith((".hdf5", ".mat")))[: a.trials]
@@ -73,17 +72,24 @@ def main(argv=None):
         rows.append(r)
 
     def mw_loss(raw):
-        p = MadgwickParams(raw={"beta": raw[0]})
-        return dataset_loss(p, None, data, spec, True, chunk, step_fn=madgwick_step, init_fn=madgwick_init)[0]
+        # the peer (Madgwick) through its own runner; the same loss as the tuner's (LossSums)
+        p = MadgwickParams.from_raw({"beta": raw[0]})
+
+        def sums(inp, q_ref, m):
+            q = madgwick_run(p, inp, True)
+            return jnp.sum(jnp.where(m, sample_loss(spec, q, q_ref), 0.0)), jnp.sum(m.astype(jnp.float32))
+
+        s_, n_ = jax.vmap(sums)(data.inputs, data.q_ref, data.mask)
+        return reduce_losses(spec, s_, n_)[0]
 
     compare("madgwick beta (9D)", mw_loss, [np.log(0.1)], [np.linspace(np.log(0.002), np.log(1.0), a.grid1)], 8)
 
-    base = load_filter_params(None)
+    base, config = load_filter(None)  # 9D, the default schedule
 
     def our_loss(raw):
         r = dict(base.raw)
         r["acc_noise"], r["mag_noise"] = raw[0], raw[1]
-        return dataset_loss(FilterParams(raw=r), None, data, spec, True, chunk)[0]
+        return dataset_loss(FilterParams.from_raw(r), config, None, data, spec, chunk)[0]
 
     ax1 = np.linspace(np.log(5e-4), np.log(0.5), a.grid2)
     ax2 = np.linspace(np.log(2e-3), np.log(2.0), a.grid2)

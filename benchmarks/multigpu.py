@@ -39,10 +39,12 @@ def main() -> int:
     import jax
     import numpy as np
 
-    from acs_jax.batch import batch_mesh, host_batch, init_distributed, shard
-    from acs_jax.batch.kernel import advance_schedule, chunk_metric, shared_schedule
+    from acs_jax.batch import batch_mesh, init_distributed, make_batch, shard
+    from acs_jax.batch.kernel import chunk_metric, clock_array
     from acs_jax.batch.sweep import grid_params, sweep
-    from acs_jax.filter import FilterParams
+    from acs_jax.filter import FilterConfig, FilterParams
+
+    config = FilterConfig()
 
     init_distributed()
     devs = jax.devices()
@@ -65,7 +67,7 @@ def main() -> int:
                 for i, n in enumerate(np.linspace(46000, 61000, 21).astype(int))]
     if args.max_len:
         recs = [r.slice(0, args.max_len) for r in recs]
-    batch = host_batch(recs)
+    batch = make_batch(recs)
     p = FilterParams.default()
     grid, _ = grid_params(p, {"acc_noise": np.geomspace(0.005, 0.5, args.sweep_sets)})
 
@@ -77,28 +79,29 @@ def main() -> int:
         state = jax.tree.map(lambda a: shard.put(np.asarray(a), mesh, 0), shard_pad(state, n, np, jax))
         inp = jax.tree.map(lambda a: shard.put(np.asarray(a), mesh, None), inp)
         ref = jax.tree.map(lambda a: shard.put(np.asarray(a), mesh, None), ref)
-        box = [state]
-        box[0], s = chunk_metric(params, box[0], inp, ref, unroll=args.unroll)  # aligns every pair
+        box = [state, args.chunk]
+        box[0], s = chunk_metric(params, config, box[0], inp, ref, unroll=args.unroll)  # aligns every pair
         s.n.block_until_ready()
-        # the kernel real runs switch to: no alignment branch, one correction schedule for all pairs
-        box.append(shared_schedule(params, box[0]))
-        box[0], s = chunk_metric(params, box[0], inp, ref, unroll=args.unroll, aligned=True, schedule=box[1])
-        box[1] = advance_schedule(box[1], args.chunk)
+        # the kernel real runs switch to: no alignment branch, the shared correction clock for all pairs
+        box[0], s = chunk_metric(params, config, box[0], inp, ref, unroll=args.unroll, aligned=True,
+                                 clock=clock_array(config, box[1]))
+        box[1] += args.chunk
         s.n.block_until_ready()
 
         def go():
-            st, sc = box
+            st, t_ = box
             for _ in range(4):
-                st, sums = chunk_metric(params, st, inp, ref, unroll=args.unroll, aligned=True, schedule=sc)
-                sc = advance_schedule(sc, args.chunk)
+                st, sums = chunk_metric(params, config, st, inp, ref, unroll=args.unroll, aligned=True,
+                                        clock=clock_array(config, t_))
+                t_ += args.chunk
             sums.n.block_until_ready()
-            box[:] = [st, sc]
+            box[:] = [st, t_]
 
         t = timed(go, repeat=2)
         rate = args.sets * 21 * args.chunk * 4 / t
 
         def run_sweep():
-            return sweep(grid, batch, max_pairs=1 << 30, chunk=args.chunk, mesh=mesh if n > 1 else None, progress=False)
+            return sweep(grid, config, batch, max_pairs=1 << 30, chunk=args.chunk, mesh=mesh if n > 1 else None, progress=False)
 
         t0 = time.perf_counter()
         r = run_sweep()

@@ -33,7 +33,7 @@ import jax
 import numpy as np
 
 from acs_jax.sim.calibration_procedures import paper_calibration
-from acs_jax.config import load_filter_params
+from acs_jax.config import load_filter
 from acs_jax.rotation import quat_to_rpy
 from acs_jax.sim.paper import EXPERIMENTS, PAPER_FIGURES, PAPER_PARAMS, estimate, score, simulate_experiments
 from acs_jax.sim.sensor_spec import load_sensor_preset
@@ -88,7 +88,7 @@ def _complementary_floor(rec, calib) -> tuple[float, float]:
 
 def floor(args) -> dict:
     full = load_sensor_preset(args.sensor)
-    params = load_filter_params(args.params)
+    params, config = load_filter(args.params)
     key = jax.random.PRNGKey(args.seeds[0])
     ex = EXPERIMENTS[0]
     cases = [("full", [])] + [(f"full -{t}", [t]) for t in TERMS] + [("ideal", list(TERMS))] + \
@@ -100,7 +100,7 @@ def floor(args) -> dict:
         unit = draw_unit(spec, jax.random.fold_in(key, 0))
         _, rec = simulate_experiments(unit, spec, args.seeds[0], False, key)[0]
         calib = errors_to_calibration(unit)
-        rpy = np.rad2deg(np.asarray(quat_to_rpy(estimate(params, rec, calib, ex.use_mag))))[rec.t >= 10.0]
+        rpy = np.rad2deg(np.asarray(quat_to_rpy(estimate(params, config, rec, calib, ex.use_mag))))[rec.t >= 10.0]
         r = [float(np.ptp(rpy[:, 0])), float(np.ptp(rpy[:, 1])), float(np.std(rpy[:, 0])), float(np.std(rpy[:, 1]))]
         rows[name] = r
         print(f"{name:22s} {r[0]:9.3f} {r[1]:9.3f} {r[2]:8.3f} {r[3]:8.3f}", flush=True)
@@ -113,7 +113,7 @@ def floor(args) -> dict:
 
 def scan(args) -> list:
     spec = load_sensor_preset(args.sensor)
-    base = load_filter_params(args.params)
+    base, config = load_filter(args.params)
     units = []
     for seed in args.seeds:
         key = jax.random.PRNGKey(seed)
@@ -126,7 +126,7 @@ def scan(args) -> list:
     for vals in itertools.product(*GRID.values()):
         kv = dict(zip(GRID, vals))
         p = base.replace(**kv)
-        per = [score(p, recs, cal) for recs, cal in units]
+        per = [score(p, recs, cal, config) for recs, cal in units]
         worst = {k: max(s[k] for s in per) for k in keys}
         ok = all(worst[k] <= 2 / 3 * PAPER_FIGURES[k][2] for k in keys if k != "static_rollpitch_drift_deg")
         rows.append({"params": kv, "worst": worst, "margin_ok": ok})

@@ -7,6 +7,11 @@ Measures, on one device (CPU or GPU):
   B = P·R, chunk length, ``unroll`` and T (number of chunks streamed);
 * the filter alone at the best configuration (``chunk_quat``: every attitude written, no
   metric — the same work VQF's ``updateBatch`` does);
+
+(both kernels are ``jax.vmap`` over parameter sets and recordings of the one scan driver,
+``acs_jax.filter.scan.scan``, with the ``MetricSums`` / ``Quaternions`` reducers; after the
+first chunk every lane is aligned and the kernels get the shared correction clock, as
+``run_grid`` does);
 * the 21 BROAD trials end to end (host batch → device chunks → metric), P = 1;
 * a sweep (``--sweep-sets`` parameter sets × the BROAD trials);
 * peak memory (device memory stats on GPU, process RSS on CPU);
@@ -65,10 +70,12 @@ def main() -> int:
     import jax
     import numpy as np
 
-    from acs_jax.batch import batch_mesh, host_batch, run_grid
-    from acs_jax.batch.kernel import advance_schedule, chunk_metric, chunk_quat, shared_schedule
+    from acs_jax.batch import batch_mesh, make_batch, run_grid
+    from acs_jax.batch.kernel import chunk_metric, chunk_quat, clock_array
     from acs_jax.batch.sweep import grid_params, sweep
-    from acs_jax.filter import FilterParams
+    from acs_jax.filter import FilterConfig, FilterParams
+
+    config = FilterConfig()  # the default schedule: corrections every 12th sample
 
     dev = jax.devices()[0]
     gpu = dev.platform == "gpu"
@@ -112,45 +119,43 @@ def main() -> int:
             P = -(-P // mesh.size) * mesh.size  # the sharded parameter-set axis divides evenly
         params, state, inp, ref = placed_chunk(P, R, Tc)
         t0 = time.perf_counter()
-        state, s = chunk_metric(params, state, inp, ref, unroll=unroll)
+        state, s = chunk_metric(params, config, state, inp, ref, unroll=unroll)
         s.n.block_until_ready()
         compile_s = time.perf_counter() - t0
         # after the first chunk every pair has finished coarse alignment: time the kernel
-        # that real runs (run_grid) switch to then (compiled here, outside the timing)
+        # that real runs (run_grid) switch to then, with the shared correction clock
+        # (compiled here, outside the timing)
         aligned = bool(jax.numpy.all(state.aligned))
-        sched = shared_schedule(params, state) if aligned else None  # one correction schedule: run_grid's kernel
-        state, s = chunk_metric(params, state, inp, ref, unroll=unroll, aligned=aligned, schedule=sched)
-        sched = advance_schedule(sched, Tc)
+        kw = (lambda t_: {"aligned": True, "clock": clock_array(config, t_)}) if aligned else (lambda t_: {})
+        state, s = chunk_metric(params, config, state, inp, ref, unroll=unroll, **kw(Tc))
         s.n.block_until_ready()
         for n in n_chunks:
-            box = [state, sched]
+            box = [state, 2 * Tc]
 
             def go():
-                st, sc = box
+                st, t_ = box
                 for _ in range(n):
-                    st, sums = chunk_metric(params, st, inp, ref, unroll=unroll, aligned=aligned, schedule=sc)
-                    sc = advance_schedule(sc, Tc)
+                    st, sums = chunk_metric(params, config, st, inp, ref, unroll=unroll, **kw(t_))
+                    t_ += Tc
                 sums.n.block_until_ready()
-                box[:] = [st, sc]
+                box[:] = [st, t_]
 
             t = timed(go, repeat=2 if gpu else 5)
             rows.append({"P": P, "R": R, "B": P * R, "chunk": Tc, "unroll": unroll, "T": Tc * n, "compile_s": compile_s,
                          "aligned_kernel": aligned, "samples_per_s": P * R * Tc * n / t})
-            state, sched = box
+            state = box[0]
         print(f"  P={P} R={R} chunk={Tc} unroll={unroll}: {rows[-1]['samples_per_s']:.3g} samples/s", file=sys.stderr)
     if gpu and not q:  # one recording length of 10⁶ samples, streamed in 977 chunks of 1024
         P, R, Tc, unroll = 48, 21, 1024, 1
         params, state, inp, ref = synthetic_chunk(P, R, Tc)
-        state, s = chunk_metric(params, state, inp, ref, unroll=unroll)
+        state, s = chunk_metric(params, config, state, inp, ref, unroll=unroll)
         aligned = bool(jax.numpy.all(state.aligned))
-        sched = shared_schedule(params, state) if aligned else None
-        state, s = chunk_metric(params, state, inp, ref, unroll=unroll, aligned=aligned, schedule=sched)
-        sched = advance_schedule(sched, Tc)
+        kw = (lambda t_: {"aligned": True, "clock": clock_array(config, t_)}) if aligned else (lambda t_: {})
+        state, s = chunk_metric(params, config, state, inp, ref, unroll=unroll, **kw(Tc))
         n = 977
         t0 = time.perf_counter()
-        for _ in range(n):
-            state, s = chunk_metric(params, state, inp, ref, unroll=unroll, aligned=aligned, schedule=sched)
-            sched = advance_schedule(sched, Tc)
+        for k in range(n):
+            state, s = chunk_metric(params, config, state, inp, ref, unroll=unroll, **kw((k + 2) * Tc))
         s.n.block_until_ready()
         t = time.perf_counter() - t0
         rows.append({"P": P, "R": R, "B": P * R, "chunk": Tc, "unroll": unroll, "T": Tc * n, "compile_s": None,
@@ -164,20 +169,19 @@ def main() -> int:
 
     P, R, Tc, unroll = best["P"], best["R"], best["chunk"], best["unroll"]
     params, state, inp, ref = placed_chunk(P, R, Tc)
-    state, _ = chunk_metric(params, state, inp, ref, unroll=unroll)  # align every pair
-    sched = shared_schedule(params, state)
-    state, qs = chunk_quat(params, state, inp, unroll=unroll, aligned=True, schedule=sched)
-    sched = advance_schedule(sched, Tc)
+    state, _ = chunk_metric(params, config, state, inp, ref, unroll=unroll)  # align every pair
+    assert bool(jax.numpy.all(state.aligned))
+    state, qs = chunk_quat(params, config, state, inp, unroll=unroll, aligned=True, clock=clock_array(config, Tc))
     qs.block_until_ready()
-    box = [state, sched]
+    box = [state, 2 * Tc]
 
     def go_q():
-        st, sc = box
+        st, t_ = box
         for _ in range(4):
-            st, qs = chunk_quat(params, st, inp, unroll=unroll, aligned=True, schedule=sc)
-            sc = advance_schedule(sc, Tc)
+            st, qs = chunk_quat(params, config, st, inp, unroll=unroll, aligned=True, clock=clock_array(config, t_))
+            t_ += Tc
         qs.block_until_ready()
-        box[:] = [st, sc]
+        box[:] = [st, t_]
 
     t = timed(go_q, repeat=2 if gpu else 5)
     res["filter_only_samples_per_s"] = P * R * Tc * 4 / t
@@ -203,18 +207,19 @@ def main() -> int:
         recs = [load_broad(f) for f in files]
         if q:
             recs = [r.slice(0, QUICK_LEN) for r in recs]  # quick: start-up rest + the first movements
-        batch = host_batch(recs)
+        batch = make_batch(recs)
         p = FilterParams.default()
         chunk = configs[0][2]
-        run_grid(p, batch.select(range(batch.R)), chunk=chunk, progress=False, mesh=mesh)  # warm-up/compile
-        t = timed(lambda: run_grid(p, batch, chunk=chunk, progress=False, mesh=mesh), repeat=1 if not q else 2)
+        run_grid(p, config, batch.select(range(batch.R)), chunk=chunk, progress=False, mesh=mesh)  # warm-up/compile
+        t = timed(lambda: run_grid(p, config, batch, chunk=chunk, progress=False, mesh=mesh), repeat=1 if not q else 2)
         res["broad"] = {"trials": batch.R, "samples": batch.n_samples, "padded_samples": batch.T * batch.R, "wall_s": t,
                         "samples_per_s": batch.n_samples / t, "truncated_to": QUICK_LEN if q else None}
         n_sets = args.sweep_sets or (10000 if gpu else 16)  # 16 = P of a compiled CPU config
         grid, _ = grid_params(p, {"acc_noise": np.geomspace(0.005, 0.5, n_sets)})
         max_pairs = (1 << 18) if gpu else n_sets * batch.R  # CPU: all sets × trials in one batch
         def run_sweep():
-            return sweep(grid, batch, names=("acc_noise",), max_pairs=max_pairs, chunk=chunk, unroll=1, mesh=mesh, progress=False)
+            return sweep(grid, config, batch, names=("acc_noise",), max_pairs=max_pairs, chunk=chunk, unroll=1, mesh=mesh,
+                         progress=False)
 
         t0 = time.perf_counter()
         r = run_sweep()

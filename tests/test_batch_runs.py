@@ -1,5 +1,6 @@
-"""Batched, time-chunked runs equal single runs of ``acs_jax.filter.run``; sweep metrics
-equal a direct computation with ``acs_jax.metrics`` on the single-run quaternions."""
+"""Batched, time-chunked runs (``vmap`` of the one scan driver) equal single runs of
+``acs_jax.filter.run``; sweep metrics equal a direct computation with ``acs_jax.metrics``
+(exact atan2) on the single-run quaternions; a calibration is applied on the batch paths."""
 
 from __future__ import annotations
 
@@ -8,16 +9,17 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from acs_jax.batch import GridResult, host_batch, run_grid, run_quats
+from acs_jax.batch import GridResult, make_batch, run_grid, run_quats
 from acs_jax.batch.sweep import grid_params
-from acs_jax.filter import FilterParams, run, to_inputs
+from acs_jax.filter import FilterConfig, FilterParams, run, to_inputs
 from acs_jax.metrics import error_angles, rmse_deg
 from batch_synth import synth
 
 LENGTHS = (700, 450, 900)
 T = max(LENGTHS)
 CHUNK = 256  # 900 = 3 full chunks + a padded one
-SWEEP_VALUES = (0.05, 0.5)  # acc_noise; the first is the default
+SWEEP_VALUES = (0.05, 0.5)  # acc_noise
+CONFIG = FilterConfig()
 
 
 @pytest.fixture(scope="module")
@@ -30,9 +32,9 @@ def params():
     return FilterParams.default()
 
 
-def single_q(p, r):
-    """One recording alone, through the unchunked jitted scan (padded to T: one compile)."""
-    return np.asarray(run(p, to_inputs(r, length=T)).q)[: r.n]
+def single_q(p, r, config=CONFIG, calib=None):
+    """One recording alone, through the filter's own driver (padded to T, one chunk: one compile)."""
+    return np.asarray(run(p, config, to_inputs(r, length=T), calib, chunk=T).q)[: r.n]
 
 
 @jax.jit
@@ -49,7 +51,7 @@ def direct_metric(q, r):
 
 
 def test_batched_chunked_equals_single(recs, params):
-    q = run_quats(params, host_batch(recs), chunk=CHUNK, progress=False)
+    q = run_quats(params, CONFIG, make_batch(recs), chunk=CHUNK, progress=False)
     assert q.shape == (T, len(recs), 4)
     for j, r in enumerate(recs):
         qs = single_q(params, r)
@@ -62,7 +64,7 @@ def test_batched_chunked_equals_single(recs, params):
 
 def test_streamed_to_callback_equals_in_memory(recs, params):
     got = {}
-    run_quats(params, host_batch(recs), chunk=CHUNK, on_chunk=lambda s, q: got.__setitem__(s, q), progress=False)
+    run_quats(params, CONFIG, make_batch(recs), chunk=CHUNK, on_chunk=lambda s, q: got.__setitem__(s, q), progress=False)
     assert sorted(got) == list(range(0, T, CHUNK))
     assert got[768].shape == (T - 768, len(recs), 4)  # nothing past the end
 
@@ -70,7 +72,7 @@ def test_streamed_to_callback_equals_in_memory(recs, params):
 @pytest.fixture(scope="module")
 def sweep_grid(recs, params):
     grid, points = grid_params(params, {"acc_noise": np.asarray(SWEEP_VALUES)})
-    return points, run_grid(grid, host_batch(recs), chunk=CHUNK, progress=False)
+    return points, run_grid(grid, CONFIG, make_batch(recs), chunk=CHUNK, progress=False)
 
 
 def test_sweep_pairs_equal_direct(recs, params, sweep_grid):
@@ -89,42 +91,71 @@ def test_sweep_pairs_equal_direct(recs, params, sweep_grid):
     assert np.abs(g.rmse_deg[0] - g.rmse_deg[1]).max() > 1e-3
 
 
-def test_shared_schedule_branch_equals_every_lane_deciding():
-    """The kernels' one-branch-per-step path (all pairs on one correction schedule) gives what
-    every lane deciding for itself (both kinds of step computed, then selected) gives."""
+def test_shared_clock_branch_equals_every_lane_deciding():
+    """The kernels' one-branch-per-step path (all pairs on the shared correction clock) gives
+    what every lane deciding for itself (both kinds of step computed, then selected) gives,
+    and the host's clock is the lanes' own."""
     import sys
     from pathlib import Path
 
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
     from _common import synthetic_chunk
 
-    from acs_jax.batch.kernel import advance_schedule, chunk_metric, chunk_quat, shared_schedule
+    from acs_jax.batch.kernel import chunk_metric, chunk_quat, clock_array, schedule_phase
 
+    cfg = FilterConfig(correct_every=7)
     params, state, inp, ref = synthetic_chunk(3, 2, 300, seed=1)
-    state, _ = chunk_metric(params, state, inp, ref)  # align every pair
+    state, _ = chunk_metric(params, cfg, state, inp, ref)  # align every pair
     assert bool(jnp.all(state.aligned))
-    sched = shared_schedule(params, state)
-    assert sched is not None and sched[0] == 12
+    assert np.all(np.asarray(state.phase) == schedule_phase(cfg, 300)) and schedule_phase(cfg, 300) == 300 % 7
     a = jax.tree.map(lambda x: x.copy(), state)
-    sa, qa = chunk_quat(params, a, inp, aligned=True, schedule=sched)
-    sb, qb = chunk_quat(params, state, inp, aligned=True)
+    sa, qa = chunk_quat(params, cfg, a, inp, clock=clock_array(cfg, 300), aligned=True)
+    sb, qb = chunk_quat(params, cfg, state, inp, aligned=True)
+    assert qa.shape == (300, 3, 2, 4)
     np.testing.assert_allclose(np.asarray(qa), np.asarray(qb), atol=2e-6, rtol=0)
     assert np.array_equal(np.asarray(sa.phase), np.asarray(sb.phase))
-    assert advance_schedule(sched, 300)[1] == float(np.asarray(sb.phase).reshape(-1)[0])
-    # parameter sets on different schedules: no shared one
-    p2 = jax.tree.map(lambda x: x, params)
-    p2.raw["correct_every"] = jnp.asarray([12.0, 5.0, 12.0])
-    assert shared_schedule(p2, sb) is None
+    assert np.all(np.asarray(sb.phase) == schedule_phase(cfg, 600))
+    # a wrong clock really changes the answer (the comparison above is not vacuous)
+    c = jax.tree.map(lambda x: x.copy(), sb)
+    d = jax.tree.map(lambda x: x.copy(), sb)
+    _, qc = chunk_quat(params, cfg, c, inp, clock=clock_array(cfg, 600), aligned=True)
+    _, qd = chunk_quat(params, cfg, d, inp, clock=clock_array(cfg, 603), aligned=True)
+    assert np.abs(np.asarray(qc) - np.asarray(qd)).max() > 1e-5
 
 
-def test_sweep_over_correct_every_equals_direct(recs, params):
-    """A sweep over the correction interval (pairs on different schedules) equals single runs."""
-    grid, points = grid_params(params, {"correct_every": np.asarray([1.0, 5.0])})
-    g = run_grid(grid, host_batch(recs), chunk=CHUNK, progress=False)
-    for i, v in enumerate(points[:, 0]):
-        r = recs[0]
-        want = direct_metric(single_q(params.replace(correct_every=int(v)), r), r)
-        np.testing.assert_allclose(g.rmse_deg[i, 0], want, rtol=2e-4, atol=1e-5)
+@pytest.mark.parametrize("n", [1, 5])
+def test_batch_over_correct_every_equals_direct(recs, params, n):
+    """correct_every is static: one batch per value; each equals single runs with that config."""
+    cfg = CONFIG.replace(correct_every=n)
+    g = run_grid(params, cfg, make_batch(recs[:1]), chunk=CHUNK, progress=False)
+    r = recs[0]
+    want = direct_metric(single_q(params, r, cfg), r)
+    np.testing.assert_allclose(g.rmse_deg[0, 0], want, rtol=2e-4, atol=1e-5)
+
+
+def test_sweep_over_correct_every_says_run_one_per_value(params):
+    with pytest.raises(KeyError, match="one sweep per value"):
+        grid_params(params, {"correct_every": np.asarray([1.0, 5.0])})
+
+
+def test_batch_with_calibration_equals_single(recs, params):
+    """A calibration applied on the batch paths (quaternions and metric) equals single runs with
+    it, and really changes the answer."""
+    import dataclasses
+
+    from acs_jax.calibration.model import Calibration
+
+    c = dataclasses.replace(Calibration.identity(), gyr_b=jnp.asarray([0.02, -0.01, 0.015], jnp.float32),
+                            acc_M=jnp.asarray(np.diag([1.02, 0.99, 1.01]), jnp.float32))
+    b = make_batch(recs)
+    q = run_quats(params, CONFIG, b, calib=c, chunk=CHUNK, progress=False)
+    g = run_grid(params, CONFIG, b, calib=c, chunk=CHUNK, progress=False)
+    for j in (0, 2):
+        r = recs[j]
+        qs = single_q(params, r, calib=c)
+        np.testing.assert_allclose(q[: r.n, j], qs, atol=2e-6, rtol=0)
+        np.testing.assert_allclose(g.rmse_deg[0, j], direct_metric(qs, r), rtol=2e-4, atol=1e-5)
+        assert np.abs(qs - single_q(params, r)).max() > 1e-3
 
 
 def test_kernel_metric_angles_equal_the_exact_ones():

@@ -59,6 +59,10 @@ def test_sweep_cli_errors(tmp_path, capsys):
     assert "no parameter 'nope'" in capsys.readouterr().err
     assert main(["sweep", "--param", "acc_noise=1:2", "--recordings", str(tmp_path / "a.npz"), "--out", str(tmp_path / "o.json")]) == 2
     assert "expected NAME=START:STOP:NUM" in capsys.readouterr().err
+    # correct_every is static (FilterConfig): the error says to run one sweep per value
+    assert main(["sweep", "--param", "correct_every=1:12:3", "--recordings", str(tmp_path / "a.npz"), "--out",
+                 str(tmp_path / "o.json")]) == 2
+    assert "one sweep per value" in capsys.readouterr().err
     assert not (tmp_path / "o.json").exists()
 
 
@@ -87,3 +91,36 @@ def test_sweep_cli_broad_excerpts(tmp_path):
         want = direct_metric(single_q(FilterParams.default().replace(acc_noise=0.05), r), r)  # grid point 0
         np.testing.assert_allclose(rmse[0, j], want, rtol=2e-4, atol=1e-4)
         assert 0.01 < want[0] < 90
+
+
+def test_sweep_cli_reads_csv_and_applies_calib(tmp_path):
+    """A CSV recording (read through io.load_recording, as evaluate reads it) with --calib:
+    the swept metric equals a direct single run with that calibration, and the calibration
+    really changes it."""
+    import dataclasses
+
+    import jax.numpy as jnp
+
+    from acs_jax.calibration.io import save_calibration
+    from acs_jax.calibration.model import Calibration
+    from acs_jax.io import load_recording
+    from acs_jax.io.csv import save_csv
+
+    r = synth(LENGTHS[0], 0)
+    save_csv(r, tmp_path / "a.csv")
+    r2 = load_recording(tmp_path / "a.csv")
+    cal = dataclasses.replace(Calibration.identity(), gyr_b=jnp.asarray([0.02, -0.01, 0.015], jnp.float32))
+    save_calibration(tmp_path / "cal.toml", cal)
+    out = tmp_path / "s.json"
+    rc = main(["sweep", "--recordings", str(tmp_path / "a.csv"), "--calib", str(tmp_path / "cal.toml"),
+               "--param", f"acc_noise={SWEEP_VALUES[0]}:{SWEEP_VALUES[1]}:2", "--log", "--chunk", str(CHUNK),
+               "--out", str(out)])
+    assert rc == 0
+    doc = json.loads(out.read_text())
+    rmse = np.asarray(doc["rmse_deg"])
+    p = FilterParams.default().replace(acc_noise=SWEEP_VALUES[1])
+    want = direct_metric(single_q(p, r2, calib=cal), r2)
+    np.testing.assert_allclose(rmse[1, 0], want, rtol=2e-4, atol=1e-5)
+    plain = direct_metric(single_q(p, r2), r2)
+    assert np.abs(plain - want).max() > 1e-3
+    assert doc["calib"].endswith("cal.toml") and doc["config"]["correct_every"] == 12

@@ -1,47 +1,48 @@
 """The batched hot loop: one time chunk of the filter over a (P parameter sets × R
-recordings) grid, with the BROAD metric reduced inside the scan.
+recordings) grid — ``jax.vmap`` over parameter sets and recordings of the one scan driver
+(:func:`acs_jax.filter.scan.scan`) with its reducers.
 
-Layout: the carried :class:`~acs_jax.filter.State` has leading axes ``(P, R)``; the inputs
-of a chunk are time-major ``(Tc, R, ...)`` and shared by all P parameter sets (a sweep
-never copies its recordings P times). One scan step is ``vmap_P(vmap_R(step))``.
+Layout: the carried :class:`~acs_jax.filter.state.State` has leading axes ``(P, R)``; the
+inputs of a chunk are time-major ``(Tc, R, ...)`` (:meth:`acs_jax.batch.data.Batch.chunk`)
+and shared by all P parameter sets (a sweep never copies its recordings P times). ``vmap``
+of the scan is a scan of ``vmap_P(vmap_R(step))``; the per-sample coefficients are computed
+for the whole chunk before the time loop (inside the driver).
 
-Metric reduction (BROAD, Laidig et al. 2021): with the error angles
-``e_k ∈ {total, heading, inclination}`` of sample ``k`` (see :mod:`acs_jax.metrics`), the
-chunk returns ``S = Σ_k m_k e_k²`` (rad²) and ``N = Σ_k m_k`` per pair, where ``m_k`` is the
-evaluation mask (and the reference is finite). The RMSE is ``√(ΣS / ΣN)`` over all chunks,
-so no (P, R, T, 4) quaternion array is ever written: per sample the loop reads the
-inputs and the reference and writes nothing.
+Reducers: :class:`~acs_jax.filter.scan.MetricSums` (:func:`chunk_metric`: the BROAD metric
+sums ``S = Σ_k m_k e_k²`` and ``N = Σ_k m_k`` per pair, Laidig et al. 2021, with the
+polynomial atan2; the RMSE is ``√(ΣS / ΣN)`` over all chunks, so no (P, R, T, 4) quaternion
+array is ever written) and :class:`~acs_jax.filter.scan.Quaternions` (:func:`chunk_quat`).
+
+**The shared clock.** Lanes started together share the correction schedule (its clock
+counts every sample from the first, padding included; the period is the static
+``config.correct_every``). Once every lane has finished coarse alignment, the kernels get
+``aligned=True`` and ``clock`` (the schedule phase at the chunk's start, one unbatched
+scalar): one ``lax.cond`` per step then runs either the correction or the propagation-only
+step for all lanes, instead of every lane computing both and selecting. ``clock=None``
+with ``aligned=True`` lets every lane decide for itself (same results).
+
+A calibration (``calib``: one :class:`~acs_jax.calibration.model.Calibration` for all
+recordings) is applied on every path.
 
 ``unroll`` is passed to :func:`jax.lax.scan` (several steps per loop iteration: fewer
-loop-control round trips on CPU, and on GPU the steps of one iteration fuse into one
-kernel so the state stays in registers between them).
+loop-control round trips on CPU; on GPU the steps of one iteration fuse into one kernel).
 """
 
 from __future__ import annotations
 
 from functools import partial
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
 
-from acs_jax.batch.data import Reference
-from acs_jax.filter.core import State, _saturate, coefficients, correction_interval, init, step
+from acs_jax.filter.config import FilterConfig
 from acs_jax.filter.inputs import Inputs
 from acs_jax.filter.params import FilterParams
-from acs_jax.metrics import atan2_nonneg, error_angles
+from acs_jax.filter.scan import MetricSums, Quaternions, Reference, Sums, scan
+from acs_jax.filter.state import State, init
 
-__all__ = ["Sums", "init_grid", "chunk_metric", "chunk_quat", "grid_step", "shared_schedule", "advance_schedule"]
-
-
-class Sums(eqx.Module):
-    """Per-pair metric sums of one chunk: ``sq`` (P, R, 3) Σ m e² in rad² for
-    (total, heading, inclination), ``n`` (P, R) Σ m."""
-
-    sq: Float[Array, "P R 3"]
-    n: Float[Array, "P R"]
+__all__ = ["Sums", "init_grid", "chunk_metric", "chunk_quat", "grid_scan", "schedule_phase"]
 
 
 def init_grid(params: FilterParams, R: int) -> State:
@@ -50,111 +51,47 @@ def init_grid(params: FilterParams, R: int) -> State:
     return jax.tree.map(lambda a: jnp.broadcast_to(a[:, None], (a.shape[0], R) + a.shape[1:]), s)
 
 
-def grid_step(params: FilterParams, state: State, x: Inputs, use_mag: bool, coeffs=None, aligned: bool = False,
-              corr_now: bool | None = None):
-    """One time step of all pairs: ``params`` (P,), ``state`` (P, R, ...), ``x`` (R, ...);
-    ``coeffs`` (P, R) per-sample coefficients precomputed outside the loop (or None);
-    ``corr_now`` as in :func:`acs_jax.filter.core.step`."""
-    if coeffs is None:
-        inner = jax.vmap(lambda p, s, xi: step(p, s, xi, None, use_mag, aligned=aligned, corr_now=corr_now),
-                         in_axes=(None, 0, 0))
-        return jax.vmap(inner, in_axes=(0, 0, None))(params, state, x)
-    inner = jax.vmap(lambda p, s, xi, ci: step(p, s, xi, None, use_mag, ci, aligned=aligned, corr_now=corr_now),
-                     in_axes=(None, 0, 0, 0))
-    return jax.vmap(inner, in_axes=(0, 0, None, 0))(params, state, x, coeffs)
+def schedule_phase(config: FilterConfig, samples: int) -> int:
+    """The shared schedule clock after ``samples`` samples since the start (it counts every
+    sample; corrections when it wraps at ``correct_every``)."""
+    return int(samples) % int(config.samples_per_correction)
 
 
-def shared_schedule(params: FilterParams, state: State):
-    """The correction schedule ``[correct_every, phase]`` shared by every pair, or None.
+def grid_scan(params: FilterParams, config: FilterConfig, state: State, inputs: Inputs, reducer, aux=None, *,
+              calib=None, aligned: bool = False, clock=None, unroll: int = 1, per_sample: bool = False):
+    """``vmap_P vmap_R`` of :func:`~acs_jax.filter.scan.scan` (not jitted): ``params`` (P,),
+    ``state`` (P, R, ...), ``inputs``/``aux`` time-major (Tc, R, ...) shared by all P.
+    Returns ``(state (P, R, ...), result)``; per-lane results get leading axes (P, R), or
+    with ``per_sample`` (a reducer with per-sample outputs) time-major (Tc, P, R, ...)."""
 
-    Pairs started together share it whenever they share ``correct_every`` (the schedule's
-    clock runs on every sample, padded ones too). With it the kernels branch once per step
-    for all pairs (one ``lax.cond`` on a replicated clock: no lane computes the kind of
-    step it does not take) instead of computing both in every lane. Reads concrete (host)
-    values: call it outside ``jit``; pass the result as the kernels' ``schedule``.
-    """
-    n = np.asarray(jax.device_get(correction_interval(params)), np.float64).reshape(-1)
-    ph = np.asarray(jax.device_get(state.phase), np.float64).reshape(-1)
-    if not (np.all(n == n[0]) and np.all(ph == ph[0])):
-        return None
-    return np.asarray([n[0], ph[0]], np.float32)
+    def lane(p, s, x, a):
+        return scan(p, config, x, reducer, a, calib=calib, state=s, aligned=aligned, clock=clock, unroll=unroll)
 
-
-def advance_schedule(schedule, steps: int):
-    """The shared schedule after ``steps`` more samples (its clock counts every sample)."""
-    if schedule is None:
-        return None
-    n = float(schedule[0])
-    return np.asarray([n, (float(schedule[1]) + steps) % n], np.float32)
+    out_axes = (0, 1) if per_sample else 0
+    over_r = jax.vmap(lane, in_axes=(None, 0, 1, None if aux is None else 1), out_axes=out_axes)
+    over_p = jax.vmap(over_r, in_axes=(0, 0, None, None), out_axes=out_axes)
+    return over_p(params, state, inputs, aux)
 
 
-def _synced_step(params: FilterParams, state: State, x: Inputs, use_mag: bool, coeffs, aligned: bool, clock):
-    """:func:`grid_step`; with a shared schedule (``clock`` = [correct_every, phase], replicated)
-    one ``lax.cond`` picks the correction or the propagation-only step for all pairs."""
-    if clock is None or not aligned:
-        return grid_step(params, state, x, use_mag, coeffs, aligned), clock
-    n_every, phase = clock[0], clock[1] + 1.0
-    wrap = phase >= n_every
-    s, out = jax.lax.cond(wrap, lambda s: grid_step(params, s, x, use_mag, coeffs, True, corr_now=True),
-                          lambda s: grid_step(params, s, x, use_mag, coeffs, True, corr_now=False), state)
-    return (s, out), jnp.stack([n_every, jnp.where(wrap, 0.0, phase)])
-
-
-def chunk_coeffs(params: FilterParams, inputs: Inputs):
-    """Saturated inputs and their per-sample coefficients, time-major (Tc, P, R), computed
-    vectorised before the time loop (as :func:`acs_jax.filter.scan_filter` does)."""
-    inputs = _saturate(inputs)
-    c = jax.vmap(lambda p: coefficients(p, inputs.dt))(params)  # (P, Tc, R)
-    return inputs, jax.tree.map(lambda a: jnp.moveaxis(a, 0, 1), c)
-
-
-def _metric_sums(q, ref_q, mask):
-    tot, hd, inc = error_angles(q, ref_q[None], atan2=atan2_nonneg)
-    e = jnp.stack([tot, hd, inc], axis=-1)
-    ok = mask[None] & jnp.isfinite(tot)
-    sq = jnp.where(ok[..., None], e * e, 0.0)
-    return sq, ok.astype(sq.dtype)
-
-
-@partial(jax.jit, static_argnames=("use_mag", "unroll", "aligned"), donate_argnums=(1,))
-def chunk_metric(params: FilterParams, state: State, inputs: Inputs, ref: Reference, use_mag: bool = True,
-                 unroll: int = 1, aligned: bool = False, schedule=None) -> tuple[State, Sums]:
+@partial(jax.jit, static_argnames=("config", "unroll", "aligned"), donate_argnums=(2,))
+def chunk_metric(params: FilterParams, config: FilterConfig, state: State, inputs: Inputs, ref: Reference,
+                 calib=None, clock=None, unroll: int = 1, aligned: bool = False) -> tuple[State, Sums]:
     """Scan one chunk (inputs/ref time-major (Tc, R, ...)); returns the new state and the
-    chunk's metric :class:`Sums`. ``state`` is donated (updated in place). ``schedule``
-    (from :func:`shared_schedule` at this chunk's start; used with ``aligned``) lets every
-    step compute only the kind of update it is."""
-    P, R = state.t.shape
-    dtype = state.t.dtype
-
-    inputs, coeffs = chunk_coeffs(params, inputs)
-
-    def body(carry, xr):
-        s, sq, n, clock = carry
-        x, c, r = xr
-        (s, out), clock = _synced_step(params, s, x, use_mag, c, aligned, clock)
-        dsq, dn = _metric_sums(out.q, r.quat, r.mask)
-        return (s, sq + dsq, n + dn, clock), None
-
-    clock = None if schedule is None else jnp.asarray(schedule, jnp.float32)
-    z = (state, jnp.zeros((P, R, 3), dtype), jnp.zeros((P, R), dtype), clock)
-    (state, sq, n, _), _ = jax.lax.scan(body, z, (inputs, coeffs, ref), unroll=unroll)
-    return state, Sums(sq, n)
+    chunk's metric :class:`~acs_jax.filter.scan.Sums` (``sq`` (P, R, 3), ``n`` (P, R)).
+    ``state`` is donated (updated in place). ``clock`` (with ``aligned``): the shared
+    schedule phase at this chunk's start (:func:`schedule_phase`)."""
+    return grid_scan(params, config, state, inputs, MetricSums(fast_atan2=True), ref, calib=calib, aligned=aligned,
+                     clock=clock, unroll=unroll)
 
 
-@partial(jax.jit, static_argnames=("use_mag", "unroll", "aligned"), donate_argnums=(1,))
-def chunk_quat(params: FilterParams, state: State, inputs: Inputs, use_mag: bool = True,
-               unroll: int = 1, aligned: bool = False, schedule=None) -> tuple[State, Float[Array, "Tc P R 4"]]:
+@partial(jax.jit, static_argnames=("config", "unroll", "aligned"), donate_argnums=(2,))
+def chunk_quat(params: FilterParams, config: FilterConfig, state: State, inputs: Inputs, calib=None, clock=None,
+               unroll: int = 1, aligned: bool = False):
     """Scan one chunk and emit the attitude of every sample, (Tc, P, R, 4) body→ENU."""
+    return grid_scan(params, config, state, inputs, Quaternions(), None, calib=calib, aligned=aligned, clock=clock,
+                     unroll=unroll, per_sample=True)
 
 
-    inputs, coeffs = chunk_coeffs(params, inputs)
-
-    def body(carry, xc):
-        s, clock = carry
-        x, c = xc
-        (s, out), clock = _synced_step(params, s, x, use_mag, c, aligned, clock)
-        return (s, clock), out.q
-
-    clock = None if schedule is None else jnp.asarray(schedule, jnp.float32)
-    (state, _), qs = jax.lax.scan(body, (state, clock), (inputs, coeffs), unroll=unroll)
-    return state, qs
+def clock_array(config: FilterConfig, samples: int, dtype=jnp.float32):
+    """:func:`schedule_phase` as the unbatched scalar the kernels take."""
+    return np.asarray(schedule_phase(config, samples), dtype)

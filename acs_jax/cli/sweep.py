@@ -6,10 +6,21 @@ Example::
     acs-jax sweep --recordings '../shared/data/broad/*.hdf5' '../shared/data/broad/*.mat' \\
         --param acc_noise=0.005:0.5:21 --param mag_noise=0.03:3:21 --log --out sweep.json --plot sweep.png
 
+Recordings are read through :func:`acs_jax.io.load_recording` (every format ``estimate``
+and ``evaluate`` read: BROAD, CSV layouts, ``.npz``, MCAP), their reference brought to ENU
+and cleaned as ``evaluate`` does, and scored by the same engine
+(:class:`acs_jax.filter.scan.MetricSums` in the scan driver). ``--calib`` applies a sensor
+calibration to every recording.
+
+Only :class:`~acs_jax.filter.params.FilterParams` fields are swept. The
+:class:`~acs_jax.filter.config.FilterConfig` settings (``correct_every``, ``use_mag``, …) are
+static — one compiled schedule per batch — so they come from the ``[config]`` table of
+``--params``; to compare ``correct_every`` values, run one sweep per value.
+
 A ``--config`` TOML file may hold the same settings in a ``[sweep]`` table
-(``recordings = [...]``, ``params = "file.toml"``, ``param = ["name=a:b:n", ...]``,
-``log``, ``no_mag``, ``chunk``, ``max_pairs``, ``unroll``, ``out``, ``plot``);
-command-line options override it.
+(``recordings = [...]``, ``params = "file.toml"``, ``calib = "calib.toml"``,
+``param = ["name=a:b:n", ...]``, ``format``, ``log``, ``no_mag``, ``chunk``, ``max_pairs``,
+``unroll``, ``out``, ``plot``); command-line options override it.
 """
 
 from __future__ import annotations
@@ -25,7 +36,8 @@ import numpy as np
 
 from acs_jax.cli.main import CLIError
 
-_KEYS = ("recordings", "params", "param", "log", "no_mag", "chunk", "max_pairs", "unroll", "cpu_devices", "out", "plot")
+_KEYS = ("recordings", "params", "calib", "format", "param", "log", "no_mag", "chunk", "max_pairs", "unroll", "cpu_devices",
+         "out", "plot")
 
 
 def register(subparsers) -> None:
@@ -35,10 +47,18 @@ def register(subparsers) -> None:
         "metric (total / heading / inclination RMSE in degrees) of every pair, the mean over recordings and the best point.",
     )
     p.add_argument("--config", metavar="FILE.toml", help="TOML file with a [sweep] table holding any of the options below")
-    p.add_argument("--recordings", nargs="+", metavar="GLOB", help="recording files (BROAD .hdf5/.mat, acs_jax .npz); globs are expanded")
-    p.add_argument("--params", metavar="FILE", help="TOML file whose [filter] table fixes the parameters not swept (default: built-in defaults)")
+    p.add_argument("--recordings", nargs="+", metavar="GLOB",
+                   help="recording files with a reference orientation, any format acs-jax reads (BROAD .hdf5/.mat, CSV, "
+                        ".npz, .mcap); globs are expanded")
+    p.add_argument("--format", metavar="FMT", help="input format for every recording (default: by suffix / CSV header; "
+                   "see acs-jax estimate --help)")
+    p.add_argument("--params", metavar="FILE",
+                   help="TOML file whose [filter] table fixes the parameters not swept and whose [config] table sets the "
+                        "filter's structure (correct_every, use_mag) for every set (default: built-in defaults)")
+    p.add_argument("--calib", metavar="FILE", help="sensor calibration ([calibration] TOML) applied to every recording")
     p.add_argument("--param", action="append", metavar="NAME=START:STOP:NUM",
-                   help="sweep FilterParams field NAME over NUM values from START to STOP (repeat for a 2-D or larger grid)")
+                   help="sweep FilterParams field NAME over NUM values from START to STOP (repeat for a 2-D or larger grid); "
+                        "[config] settings such as correct_every are static: run one sweep per value")
     p.add_argument("--log", action="store_true", default=None, help="log-spaced grid values (default: linear)")
     p.add_argument("--no-mag", dest="no_mag", action="store_true", default=None, help="6D filter: ignore the magnetometer (judge on inclination)")
     p.add_argument("--chunk", type=int, help="time steps per device call (default 4096)")
@@ -65,7 +85,7 @@ def _settings(args) -> dict:
             raise CLIError(f"{args.config}: [sweep] unknown key(s) {', '.join(sorted(unknown))}; known: {', '.join(_KEYS)}")
         s.update(table)
         base = Path(args.config).parent
-        for k in ("params", "out", "plot"):
+        for k in ("params", "calib", "out", "plot"):
             if isinstance(s.get(k), str) and not Path(s[k]).is_absolute():
                 s[k] = str(base / s[k])
         if "recordings" in s:
@@ -86,24 +106,19 @@ def _parse_param(text: str):
         raise CLIError(f"--param {text!r}: expected NAME=START:STOP:NUM, e.g. acc_noise=0.01:0.5:11") from None
 
 
-def _load(files: list[str]):
-    from acs_jax.recording import RecordingError
+def _load(files: list[str], fmt: str | None):
+    """Every file through :func:`acs_jax.io.load_recording`, its reference prepared as
+    ``evaluate`` does (ENU, non-unit rows masked out; none left is an error)."""
+    from acs_jax.cli.common import note
+    from acs_jax.cli.evaluate import prepare_reference
+    from acs_jax.io import load_recording
 
     recs = []
     for f in files:
-        suf = Path(f).suffix.lower()
-        if suf in (".hdf5", ".h5", ".mat"):
-            from acs_jax.io.broad import load_broad
-
-            recs.append(load_broad(f))
-        elif suf == ".npz":
-            from acs_jax.io.npz import load_npz
-
-            recs.append(load_npz(f))
-        else:
-            raise RecordingError(f"{f}: unknown recording format (expected .hdf5, .mat or .npz)")
-        if recs[-1].quat_ref is None:
-            raise RecordingError(f"{f}: no reference orientation, cannot compute the BROAD metric")
+        r = load_recording(f, fmt)
+        for w in r.extras.get("warnings", ()):
+            note(f"warning: {w}")
+        recs.append(prepare_reference(r, f))
     return recs
 
 
@@ -164,39 +179,53 @@ def main(args) -> int:
 
     import jax
 
-    from acs_jax.batch import batch_mesh, host_batch
-    from acs_jax.batch.sweep import METRICS, axis_values, grid_params, sweep
-    from acs_jax.config import load_filter_params
-    from acs_jax.filter.params import FilterParams
+    from acs_jax.batch import batch_mesh, make_batch
+    from acs_jax.batch.sweep import METRICS, axis_values, check_sweepable, grid_params, sweep
+    from acs_jax.cli.common import load_calib
+    from acs_jax.config import load_filter
 
     log = bool(s.get("log", False))
     axes = {}
     for text in s["param"]:
         name, a, b, n = _parse_param(text)
         try:
-            FilterParams.spec(name)
+            check_sweepable(name)
             axes[name] = axis_values(a, b, n, log)
         except (KeyError, ValueError) as e:
             raise CLIError(f"--param {text}: {e.args[0] if e.args else e}") from None
     try:
-        base = load_filter_params(s.get("params"))
+        base, config = load_filter(s.get("params"))
         params, points = grid_params(base, axes)
     except ValueError as e:
+        raise CLIError(f"--params {s.get('params')}: {e}" if s.get("params") else str(e)) from None
+    calib = load_calib(s.get("calib"))
+    if s.get("no_mag"):
+        config = config.replace(use_mag=False)
+    recs = _load(files, s.get("format"))
+    if config.use_mag:
+        no_mag = [r.source or r.name for r in recs if not r.has_mag]
+        if no_mag:
+            raise CLIError(f"{no_mag[0]}: no magnetometer; a sweep runs one filter mode for all recordings: "
+                           "give --no-mag (6-axis, judged on inclination) or leave that recording out")
+    batch = make_batch(recs)
+    try:
+        config = batch.resolve(config)
+    except ValueError as e:
         raise CLIError(str(e)) from None
-    recs = _load(files)
-    batch = host_batch(recs)
     t0 = time.perf_counter()
-    res = sweep(params, batch, names=tuple(axes), points=points, max_pairs=int(s.get("max_pairs", 1 << 16)),
-                chunk=int(s.get("chunk", 4096)), use_mag=not s.get("no_mag", False), unroll=int(s.get("unroll", 1)),
+    res = sweep(params, config, batch, calib=calib, names=tuple(axes), points=points,
+                max_pairs=int(s.get("max_pairs", 1 << 16)), chunk=int(s.get("chunk", 4096)), unroll=int(s.get("unroll", 1)),
                 mesh=batch_mesh() if jax.device_count() > 1 else None)
     wall = time.perf_counter() - t0
-    key = "inclination" if s.get("no_mag") else "total"
+    key = "total" if config.use_mag else "inclination"
     b = res.best(key)
     P = points.shape[0]
     doc = {
         "grid": {n: axes[n].tolist() for n in axes},
         "log": log,
-        "use_mag": not s.get("no_mag", False),
+        "use_mag": config.use_mag,
+        "config": config.to_toml_table(),
+        "calib": s.get("calib"),
         "devices": [str(d) for d in jax.devices()],
         "base_params": base.values(),
         "recordings": list(res.recordings),

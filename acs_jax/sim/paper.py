@@ -45,14 +45,14 @@ import numpy as np
 
 from acs_jax.atomic import atomic_path, atomic_write
 from acs_jax.calibration.model import Calibration
-from acs_jax.config import CONFIG_DIR, load_filter_params
-from acs_jax.filter import run, to_inputs
+from acs_jax.config import CONFIG_DIR, load_filter
+from acs_jax.filter import FilterConfig, Quaternions, run, to_inputs
 from acs_jax.metrics import error_angles
 from acs_jax.recording import Recording
 from acs_jax.rotation import quat_to_rpy
 from acs_jax.sim.scenarios import get_scenario
 from acs_jax.sim.sensor_spec import SensorSpec, load_sensor_preset
-from acs_jax.sim.sensors import SensorErrors, _bucket, corrupt, draw_unit, errors_to_calibration
+from acs_jax.sim.sensors import SensorErrors, corrupt, draw_unit, errors_to_calibration
 
 __all__ = ["PAPER_FIGURES", "EXPERIMENTS", "PAPER_PARAMS", "reproduce", "simulate_experiments", "estimate", "score", "true_calibration", "calibration_residuals",
            "summary_markdown"]
@@ -258,17 +258,22 @@ def simulate_experiments(unit: SensorErrors, spec: SensorSpec, seed: int, quick:
     return out
 
 
-def estimate(params, rec: Recording, calib: Calibration, use_mag: bool) -> np.ndarray:
-    """The filter's quaternions (N, 4) for one recording; inputs are padded (invalid samples)
-    to a power of two so runs of similar length share one compile."""
-    return np.asarray(run(params, to_inputs(rec, length=_bucket(rec.n)), calib, use_mag=use_mag).q)[:rec.n]
+def estimate(params, config: FilterConfig, rec: Recording, calib: Calibration, use_mag: bool | None = None) -> np.ndarray:
+    """The filter's quaternions (N, 4) for one recording (:func:`acs_jax.filter.run`: fixed
+    chunk shapes, so runs of any length share one compile). ``use_mag`` (None: the config's)
+    is also off when the recording has no magnetometer; a schedule in Hz is resolved for
+    the recording's rate."""
+    mag = config.use_mag if use_mag is None else use_mag
+    cfg = config.for_dt(rec.dt).replace(use_mag=bool(mag and rec.has_mag))
+    return np.asarray(run(params, cfg, to_inputs(rec), calib, reducer=Quaternions()))[:rec.n]
 
 
-def score(params, recs: list, calib: Calibration) -> dict:
+def score(params, recs: list, calib: Calibration, config: FilterConfig | None = None) -> dict:
     """All summary figures of :func:`_metrics` for ``recs`` (from :func:`simulate_experiments`)."""
+    config = FilterConfig() if config is None else config
     out: dict = {}
     for ex, rec in recs:
-        out.update(_metrics(ex.key, rec, estimate(params, rec, calib, ex.use_mag))[0])
+        out.update(_metrics(ex.key, rec, estimate(params, config, rec, calib, ex.use_mag))[0])
     return out
 
 
@@ -293,7 +298,7 @@ def reproduce(out_dir: str | Path, seed: int = 0, quick: bool = False, sensor: s
     if params_path is None:  # the paper's constants are for the paper's unit only
         params_path = PAPER_PARAMS if spec.name == "nesl_ars" else CONFIG_DIR / "default.toml"
     params_path = Path(params_path)
-    params = load_filter_params(params_path)
+    params, config = load_filter(params_path)
     key = jax.random.PRNGKey(seed)
     unit = draw_unit(spec, jax.random.fold_in(key, 0))
     if calibrate is None:
@@ -303,12 +308,12 @@ def reproduce(out_dir: str | Path, seed: int = 0, quick: bool = False, sensor: s
               "paper's procedures (simulated six-position test, rate table and two-axis compass, fitted)",
               "true_calibration": "true error parameters of the unit"}.get(
         getattr(calibrate, "__name__", ""), getattr(calibrate, "__name__", "custom"))
-    cal_info = {"method": method, **calibration_residuals(calib, errors_to_calibration(unit), float(params.gravity))}
+    cal_info = {"method": method, **calibration_residuals(calib, errors_to_calibration(unit), float(params.value("gravity")))}
     summary: dict = {}
     figures = []
     recs = simulate_experiments(unit, spec, seed, quick, key)
     for ex, rec in tqdm(recs, desc="reproduce-paper", disable=not progress, file=None):
-        vals, series = _metrics(ex.key, rec, estimate(params, rec, calib, ex.use_mag))
+        vals, series = _metrics(ex.key, rec, estimate(params, config, rec, calib, ex.use_mag))
         summary.update(vals)
         fig = out_dir / f"{ex.key}.png"
         _figure(fig, f"{ex.scenario} ({spec.name}, {'quick' if quick else 'full'})", series, ex.use_mag)
