@@ -16,12 +16,16 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from acs_jax.filter import FilterParams, Inputs, init, run, step
+import dataclasses
+
+from acs_jax.filter import FilterConfig, FilterParams, Inputs, flat_fields, init, run, step
+from acs_jax.filter.state import zeros_interval
 from acs_jax.tune.free import FreeSet
 from tests.conftest import data_root, needs_data
 from tests.firmware_helpers import TOL_DEG, angle_deg, jax_run, simulate
 
 P = FilterParams.default()
+CFG6 = FilterConfig(use_mag=False)
 
 
 def _inputs(gyr, acc, mag, dt):
@@ -35,14 +39,32 @@ def _wxyz(rot: Rotation) -> np.ndarray:
     return np.concatenate([q[..., 3:], q[..., :3]], axis=-1)
 
 
-def test_count_parameter_is_validated_and_never_fitted():
-    assert FilterParams.default().values()["correct_every"] == 12
-    assert P.replace(correct_every=3).values()["correct_every"] == 3
-    for bad in (0, 2.5, -1):
+def test_correct_every_is_a_validated_static_setting_never_fitted(tmp_path):
+    """``correct_every`` is a whole number in :class:`FilterConfig` (static), not a parameter:
+    validated on construction, refused as a free tuning parameter, refused under [filter]."""
+    from acs_jax.config import load_filter
+
+    assert FilterConfig().correct_every == 12
+    assert FilterConfig(correct_every=3).correct_every == 3
+    assert FilterConfig(correct_every=3.0).correct_every == 3  # a TOML 3.0 is the whole number 3
+    for bad in (0, 2.5, -1, "x", True):
         with pytest.raises(ValueError, match="whole number"):
-            P.replace(correct_every=bad)
+            FilterConfig(correct_every=bad)
+    assert "correct_every" not in FilterParams.names()
+    with pytest.raises(KeyError, match="no parameter 'correct_every'"):
+        P.replace(correct_every=3)
     with pytest.raises(ValueError, match="not fitted by gradient descent"):
         FreeSet(filter=("acc_noise", "correct_every"))
+    old = tmp_path / "old.toml"
+    old.write_text("[filter]\nacc_noise = 0.01\ncorrect_every = 12\n")
+    with pytest.raises(ValueError) as e:
+        load_filter(old)
+    msg = str(e.value)
+    assert "\n" not in msg and "old.toml" in msg and "correct_every" in msg and "[config]" in msg
+    new = tmp_path / "new.toml"
+    new.write_text("[filter]\nacc_noise = 0.01\n[config]\ncorrect_every = 5\n")
+    p, cfg = load_filter(new)
+    assert cfg == FilterConfig(correct_every=5) and abs(p.values()["acc_noise"] - 0.01) < 1e-8
 
 
 def test_between_corrections_the_attitude_is_the_integrated_gyro():
@@ -57,7 +79,7 @@ def test_between_corrections_the_attitude_is_the_integrated_gyro():
         ref.append(ref[-1] * Rotation.from_rotvec(w[k] / fs))
     acc = Rotation.concatenate(ref).inv().apply([0.0, 0.0, 9.81])
     inp = _inputs(w, acc, np.zeros((n, 3)), np.full(n, 1.0 / fs))
-    q = np.asarray(run(P.replace(correct_every=10_000), inp, use_mag=False, q0=_wxyz(q0)).q)
+    q = np.asarray(run(P, CFG6.replace(correct_every=10_000), inp, q0=_wxyz(q0)).q)
     err = angle_deg(q, _wxyz(Rotation.concatenate(ref)))
     assert err.max() < 2e-3, f"max {err.max():.2e} deg"  # float32 over 600 steps
     assert np.abs(np.linalg.norm(q, axis=1) - 1.0).max() < 1e-6
@@ -74,16 +96,15 @@ def test_interval_mean_is_rotation_compensated():
         rots.append(rots[-1] * Rotation.from_rotvec(w / fs))
     R = Rotation.concatenate(rots)
     acc = R.inv().apply([0.0, 0.0, 9.81])
-    p = P.replace(correct_every=n_c)
+    p, cfg = P, CFG6.replace(correct_every=n_c)
     state = init(p, q0=_wxyz(rots[0]))
     x = _inputs(np.tile(w, (n_c + 1, 1)), acc, np.zeros((n_c + 1, 3)), np.full(n_c + 1, 1.0 / fs))
     # sample 0 initialises the low-passes; samples 1 .. n_c make one interval
     for k in range(n_c + 1):
-        state, _ = step(p, state, jax.tree.map(lambda leaf: leaf[k], x), use_mag=False)
-        if k == 0:  # count the interval from sample 1: restart the sums after the first sample
-            state = state.__class__(**{**state.__dict__, "n_since": jnp.zeros(()), "dt_since": jnp.zeros(()), "phase": jnp.zeros(()),
-                                        "phi": jnp.zeros(3), "acc_sum": jnp.zeros(3), "acc_x": jnp.zeros(3)})
-    got = np.asarray(state.lp_acc)  # lp_acc_hz = 1000 Hz: the low-pass passes the mean through
+        state, _ = step(p, cfg, state, jax.tree.map(lambda leaf: leaf[k], x))
+        if k == 0:  # count the interval from sample 1: restart the sums (and the clock) after the first sample
+            state = dataclasses.replace(state, since=zeros_interval(state.t), phase=jnp.zeros(()))
+    got = np.asarray(state.lp.acc)  # lp_acc_hz = 1000 Hz: the low-pass passes the mean through
     truth = acc[-1]
     plain = acc[1:].mean(axis=0)
 
@@ -106,7 +127,7 @@ def test_tilt_convergence_does_not_depend_on_the_correction_rate():
     p = P.replace(acc_noise=0.005)  # a visible time constant (seconds), as with the old defaults
     errs = {}
     for ce in (1, 12):
-        q = np.asarray(run(p.replace(correct_every=ce), inp, use_mag=False, q0=[1.0, 0.0, 0.0, 0.0]).q)
+        q = np.asarray(run(p, CFG6.replace(correct_every=ce), inp, q0=[1.0, 0.0, 0.0, 0.0]).q)
         errs[ce] = angle_deg(q, np.tile(_wxyz(truth), (n, 1)))
     for k in (300, 1000, 2999):  # 3 s, 10 s, 30 s
         assert errs[1][k] < 9.0  # it converges at all ...
@@ -117,12 +138,11 @@ def test_tilt_convergence_does_not_depend_on_the_correction_rate():
 def test_c_matches_jax_for_other_correction_intervals(ce):
     from acs_jax.export.host import host_filter
 
-    p = P.replace(correct_every=ce)
     v = simulate(2000, seed=4, jitter=0.2)
     for use_mag in (True, False):
-        f = host_filter(p, use_mag=use_mag)
+        f = host_filter(P, config=FilterConfig(correct_every=ce, use_mag=use_mag))
         q_c = f.run(v["gyr"], v["acc"], v["mag"], v["temp"], v["dt"])[0]
-        err = angle_deg(q_c, jax_run(p, **v, use_mag=use_mag))
+        err = angle_deg(q_c, jax_run(P, **v, use_mag=use_mag, correct_every=ce))
         assert err.max() <= TOL_DEG, f"correct_every={ce} use_mag={use_mag}: max {err.max():.2e} deg"
 
 
@@ -142,7 +162,7 @@ def test_correcting_every_12th_sample_costs_no_accuracy_on_broad():
     for path in files:
         rec = load_broad(path)
         for ce in (1, 12):
-            q = np.asarray(run(P.replace(correct_every=ce), to_inputs(rec)).q)
+            q = np.asarray(run(P, FilterConfig(correct_every=ce), to_inputs(rec)).q)
             r = broad_rmse(q, rec.quat_ref, rec.eval_mask)
             res[ce].append([r["total"], r["inclination"]])
     a, b = np.asarray(res[1]), np.asarray(res[12])
@@ -156,14 +176,15 @@ def test_c_state_mirror_holds_the_schedule_as_jax_does():
     from acs_jax.export.host import host_filter, state_fields
     from acs_jax.filter.run import scan_filter
 
-    p = P.replace(correct_every=5)
+    cfg = FilterConfig(correct_every=5)
     v = simulate(303, seed=6)  # 303 = 60 whole intervals + 3 samples
-    f = host_filter(p, use_mag=True)
+    f = host_filter(P, config=cfg)
     f.run(v["gyr"], v["acc"], v["mag"], v["temp"], v["dt"])
     c = state_fields(f)
-    s, _ = scan_filter(p, _inputs(v["gyr"], v["acc"], v["mag"], v["dt"]))
-    assert c["aligned"] == 1 and bool(s.aligned)
-    assert c["phase"] == float(s.phase) == 3.0
-    assert c["n_since"] == float(s.n_since) == 3.0
-    np.testing.assert_allclose(c["acc_sum"], np.asarray(s.acc_sum), rtol=1e-5)
-    np.testing.assert_allclose(c["q"], np.asarray(s.q), atol=1e-5)
+    s, _ = scan_filter(P, cfg, _inputs(v["gyr"], v["acc"], v["mag"], v["dt"]))
+    s = flat_fields(s)
+    assert c["aligned"] == 1 and bool(s["aligned"])
+    assert c["phase"] == float(s["phase"]) == 3.0
+    assert c["n_since"] == float(s["n_since"]) == 3.0
+    np.testing.assert_allclose(c["acc_sum"], np.asarray(s["acc_sum"]), rtol=1e-5)
+    np.testing.assert_allclose(c["q"], np.asarray(s["q"]), atol=1e-5)
