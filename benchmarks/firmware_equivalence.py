@@ -1,8 +1,9 @@
 """C vs JAX on every real recording present: max angle (deg) over every sample.
 
 Run: ``PYTHONPATH=. python benchmarks/firmware_equivalence.py [--json OUT]``. Uses
-``filter.run_chunked`` (jit, CPU) as the JAX reference and the host build of the exported
-C (``-ffp-contract=off``) with default parameters, 9-axis and 6-axis.
+``filter.run`` (chunked, jit, CPU) as the JAX reference and the host build of the exported
+C (``-ffp-contract=off``) with default parameters and ``FilterConfig()`` (correct_every 12),
+9-axis and 6-axis.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from acs_jax.cli.firmware_run import load_any  # noqa: E402
 from acs_jax.export.host import host_filter  # noqa: E402
-from acs_jax.filter import FilterParams, run_chunked, to_inputs  # noqa: E402
+from acs_jax.filter import FilterConfig, FilterParams, run, to_inputs  # noqa: E402
 from tests.conftest import data_root  # noqa: E402
 from tests.firmware_helpers import angle_deg  # noqa: E402
 
@@ -42,7 +43,7 @@ def main() -> int:
         arr = [np.asarray(getattr(inp, k)) for k in ("gyr", "acc", "mag", "temp", "dt")]
         row = {"n": rec.n}
         for m in (True, False):
-            qj = run_chunked(p, inp, use_mag=m, chunk=65536)
+            qj = np.asarray(run(p, FilterConfig(use_mag=m), inp).q)
             cf[m].reset()
             qc, _ = cf[m].run(*arr)
             e = angle_deg(qc, qj)

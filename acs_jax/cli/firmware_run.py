@@ -11,7 +11,7 @@ import numpy as np
 from acs_jax.cli.main import CLIError
 
 HELP = """Compile the C in DIR (exported by `acs-jax export-firmware`) for this machine with
-gcc -std=c99 -Wall -Wextra -pedantic -Wdouble-promotion -Werror -ffp-contract=off -O2,
+gcc -std=c99 -Wall -Wextra -pedantic -Wdouble-promotion -Werror -ffp-contract=off -O2 -flto,
 run it over INPUT sample by sample and write the attitude as CSV
 (t,qw,qx,qy,qz,roll_deg,pitch_deg,yaw_deg; body->ENU), like `acs-jax estimate`."""
 

@@ -3,7 +3,10 @@
 :func:`build_host` compiles a firmware directory (``acs_params.h`` + sources) into a
 shared library with the strict flags the firmware must pass::
 
-    gcc -std=c99 -Wall -Wextra -pedantic -Wdouble-promotion -Werror -ffp-contract=off -O2
+    gcc -std=c99 -Wall -Wextra -pedantic -Wdouble-promotion -Werror -ffp-contract=off -O2 -flto
+
+(``-flto`` lets the filter's parts, one file per concept, inline into ``acs_update``; it
+changes no rounding)
 
 cached by the SHA-256 of the sources and flags under ``$ACS_JAX_CACHE`` (default
 ``~/.cache/acs_jax/firmware``). :class:`CFilter` calls the C directly: sample by sample
@@ -54,7 +57,7 @@ def build_host(src_dir: str | Path, opt: str = "-O2", extra_flags: tuple[str, ..
     if missing:
         raise FileNotFoundError(f"{src}: not an exported firmware directory (missing {', '.join(missing)})")
     cc = _cc()
-    flags = [*STRICT_FLAGS, opt, *extra_flags, "-fPIC", "-shared"]
+    flags = [*STRICT_FLAGS, opt, "-flto", *extra_flags, "-fPIC", "-shared"]
     h = hashlib.sha256(" ".join([cc, *flags]).encode())
     for n in sorted((*C_SOURCES, "acs_params.h")):
         h.update(n.encode() + b"\0" + (src / n).read_bytes())
