@@ -1,0 +1,474 @@
+"""Generalisation (issue 15): every filter on every group of the corpus, side by side, one run.
+
+Filters (the same inputs for all):
+
+* ``ours default``  — ``configs/default.toml`` (9D; 6D: ``configs/default_6d.toml`` if it
+  exists, else the same file with ``use_mag = false``), through :func:`acs_jax.filter.run`
+  in fixed chunks;
+* ``ours tuned_broad`` — ``configs/tuned_broad.toml`` (9D) and ``configs/tuned_broad_6d.toml`` (6D);
+* ``VQF online`` (``vqf.VQF.updateBatch``) and ``VQF offline`` (``vqf.offlineVQF``), defaults;
+* ``Fusion`` (``imufusion``: gain 0.5, rejection 10°, time-out 5 s, as benchmarks/broad_accuracy.py);
+* ``Madgwick β 0.12`` (:mod:`acs_jax.tune.madgwick`).
+
+Groups:
+
+* **BROAD** (21 trials, 286 Hz, ``trials.json``): motion type (rotation, translation,
+  combined) and each disturbance kind; then **decimated** to 143, 95 and 48 Hz
+  (:func:`acs_jax.sim.decimate.decimate`, k = 2, 3, 6: block means, reference at the block
+  centre), all trials and the same groups.
+* **Rasteiro** (ABB robot, :mod:`acs_jax.io.rasteiro`; reference lag estimated per file,
+  magnetometer sphere-fitted on the file itself): by unit and speed — ``slow`` is eV50p
+  (150 mm/s), ``fast`` V_300 … V1500. Time stamps are bursty PC receive times, so every
+  recording is resampled onto a uniform 100 Hz grid (:func:`acs_jax.sim.decimate.resample`)
+  before any filter sees it (VQF, Fusion and Madgwick need one fixed period). Scored with
+  :mod:`acs_jax.metrics_align` (constant body misalignment and earth heading offset
+  fitted per trial on each filter's own output), since the robot frames are neither the
+  IMU's nor magnetic north.
+* **Simulated magnetic disturbances** (:mod:`acs_jax.sim`: the trajectory builder, the
+  BMI088 + BMM150 sensor model with its magnetometer calibrated by the unit's true hard/soft
+  iron, the dipole field of :func:`acs_jax.sim.hexapod.convert.dipole_field_uT`): dipoles
+  passing by, sustained ferrous surroundings, a step change of the field direction, a magnet
+  that becomes attached to the body; at 50, 100 and 300 Hz, ``--seeds`` trials each.
+
+Per group: mean over its trials of the 9D total, 9D heading and 6D inclination RMSE (deg;
+BROAD metric over the evaluation mask), and the worst trial's 9D heading RMSE divided by
+VQF online's on the same trial (issue 15's "no heading collapse": ≤ 2).
+
+    python benchmarks/generalisation.py [--quick] [--seeds N] [--json OUT] [--only broad,decimated,rasteiro,sim]
+
+Prints the tables (plain and markdown) and writes JSON (per-trial values).
+Nothing is cached.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+METHODS = ("ours default", "ours tuned_broad", "VQF online", "VQF offline", "Fusion", "Madgwick b0.12")
+CHUNK = 4096  # samples per compiled chunk of our filter (one compile per filter config)
+Q_Z90 = np.array([np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)])
+
+
+def data_root() -> Path:
+    env = os.environ.get("ACS_JAX_DATA")
+    return Path(env) if env else (ROOT.parent / "shared" / "data").resolve()
+
+
+def _qmul(p, q):
+    from acs_jax.io.quat_np import qmul
+
+    return qmul(p, q)
+
+
+# ============================================================================ filters
+class Ours:
+    """Our filter from a parameter file (9D) and its 6D counterpart."""
+
+    def __init__(self, path9: Path, path6: Path | None):
+        from acs_jax.config import load_filter
+
+        self.p9, self.c9 = load_filter(path9)
+        self.c9 = self.c9.replace(use_mag=True)
+        if path6 is not None and path6.exists():
+            self.p6, self.c6 = load_filter(path6)
+        else:
+            self.p6, self.c6 = self.p9, self.c9
+        self.c6 = self.c6.replace(use_mag=False)
+        self.files = (str(path9.relative_to(ROOT)), str((path6 if path6 is not None and path6.exists() else path9).relative_to(ROOT)))
+
+    def __call__(self, rec, use_mag):
+        from acs_jax.filter import Quaternions, run, to_inputs
+
+        p, c = (self.p9, self.c9) if use_mag else (self.p6, self.c6)
+        return np.asarray(run(p, c, to_inputs(rec), reducer=Quaternions(), chunk=CHUNK), np.float64)
+
+
+def vqf_online(rec, use_mag):
+    import vqf
+
+    o = vqf.VQF(1.0 / rec.sample_rate).updateBatch(np.ascontiguousarray(rec.gyr), np.ascontiguousarray(rec.acc),
+                                                   np.ascontiguousarray(rec.mag) if use_mag else None)
+    return o["quat9D"] if use_mag else o["quat6D"]
+
+
+def vqf_offline(rec, use_mag):
+    import vqf
+
+    o = vqf.offlineVQF(np.ascontiguousarray(rec.gyr), np.ascontiguousarray(rec.acc),
+                       np.ascontiguousarray(rec.mag) if use_mag else None, 1.0 / rec.sample_rate)
+    return o["quat9D"] if use_mag else o["quat6D"]
+
+
+def fusion(rec, use_mag):
+    import imufusion
+
+    fs = rec.sample_rate
+    ahrs = imufusion.Ahrs()
+    ahrs.set_settings(imufusion.AhrsSettings(sample_rate=fs, convention=imufusion.CONVENTION_NWU, gain=0.5,
+                                             gyroscope_range=2000.0, acceleration_rejection=10.0,
+                                             magnetic_rejection=10.0, rejection_timeout=5.0))
+    ahrs.set_sample_period(1.0 / fs)
+    g = np.rad2deg(rec.gyr)
+    a = rec.acc / 9.81
+    out = np.empty((rec.n, 4))
+    for k in range(rec.n):
+        if use_mag:
+            ahrs.update(g[k], a[k], rec.mag[k])
+        else:
+            ahrs.update_no_magnetometer(g[k], a[k])
+        out[k] = ahrs.get_quaternion()
+    return _qmul(np.broadcast_to(Q_Z90, out.shape), out)  # NWU → ENU
+
+
+def _bucket(n: int) -> int:
+    b = 4096
+    while b < n:
+        b *= 2
+    return b
+
+
+def madgwick(rec, use_mag, beta=0.12):
+    from acs_jax.filter import to_inputs
+    from acs_jax.tune.madgwick import MadgwickParams, madgwick_run
+
+    p = MadgwickParams.from_values({"beta": beta}) if hasattr(MadgwickParams, "from_values") else MadgwickParams.default().replace(beta=beta)
+    q = madgwick_run(p, to_inputs(rec, length=_bucket(rec.n)), use_mag=use_mag)  # padded: one compile per bucket
+    return np.asarray(q, np.float64)[: rec.n]
+
+
+def make_methods():
+    cfg = ROOT / "configs"
+    d6 = cfg / "default_6d.toml"
+    return {
+        "ours default": Ours(cfg / "default.toml", d6 if d6.exists() else None),
+        "ours tuned_broad": Ours(cfg / "tuned_broad.toml", cfg / "tuned_broad_6d.toml"),
+        "VQF online": vqf_online,
+        "VQF offline": vqf_offline,
+        "Fusion": fusion,
+        "Madgwick b0.12": madgwick,
+    }
+
+
+# ============================================================================ corpus
+def broad_trials(quick: bool):
+    import glob
+
+    from acs_jax.io.broad import load_broad
+
+    d = data_root() / "broad"
+    meta = json.loads((d / "trials.json").read_text())
+    cats = {g["name"]: g["category"] for g in meta["groups"]}
+    files = sorted(f for f in glob.glob(str(d / "*")) if f.endswith((".hdf5", ".mat")))
+    recs, seen = [], set()
+    for f in files:
+        name = Path(f).stem
+        gs = [g for g in meta["trials"].get(name, {}).get("groups", []) if cats.get(g) in ("motion", "disturbance")]
+        if quick and set(gs) <= seen:  # --quick: only trials that add a group not yet covered
+            continue
+        seen |= set(gs)
+        recs.append((load_broad(f), gs))
+    return recs
+
+
+def rasteiro_trials(quick: bool):
+    from acs_jax.io.rasteiro import load_rasteiro, rasteiro_files
+    from acs_jax.sim.decimate import resample
+
+    out = []
+    for f in rasteiro_files(data_root() / "rasteiro"):
+        speed = f.parent.parent.name
+        if quick and speed not in ("eV50p", "V1000"):
+            continue
+        rec = resample(load_rasteiro(f), 100.0)
+        out.append((rec, [f"{f.stem}/{'slow' if speed == 'eV50p' else 'fast'}"]))
+    return out
+
+
+# ---------------------------------------------------------------------------- simulated disturbances
+SIM_HZ = 600.0
+SIM_FIELD = (50.0, 53.0, 0.0)  # µT, inclination, declination 0: magnetic north = the truth's north
+SCENARIOS = ("dipoles_passing", "ferrous_surroundings", "field_step", "magnet_attached")
+
+
+def _motion(seconds: float, rng):
+    """Rest 3 s, then random minimum-jerk turns about the vertical (±30-180°) and tilts
+    (roll/pitch to ±35°) with pauses: a hand-held / vehicle-like motion with heading changes."""
+    from acs_jax.sim.trajectory import Trajectory, np_quat_from_rpy, np_quat_mul
+
+    tr = Trajectory(SIM_HZ, np_quat_from_rpy(0.0, 0.0, rng.uniform(-np.pi, np.pi)))
+    tr.hold(3.0)
+    while tr.n / SIM_HZ < seconds - 4.0:
+        c = rng.random()
+        if c < 0.45:
+            tr.move_earth([0, 0, 1], np.radians(rng.uniform(30, 180)) * rng.choice([-1, 1]), rng.uniform(1.5, 4.0))
+        elif c < 0.8:
+            from acs_jax.io.quat_np import to_rpy
+
+            yaw = float(to_rpy(tr.current)[2])
+            q = np_quat_mul(np_quat_from_rpy(0, 0, yaw),
+                            np_quat_from_rpy(*np.radians(rng.uniform(-35, 35, 2)), 0.0))
+            tr.move_to(q, rng.uniform(1.0, 3.0))
+        tr.hold(rng.uniform(0.3, 2.0))
+    tr.hold(max(seconds - tr.n / SIM_HZ, 0.1))
+    return tr
+
+
+def _smooth_noise(n, rng, tau_s, dims=3):
+    """Zero-mean smooth random signal, unit RMS per axis (white noise through a two-pole low-pass)."""
+    a = np.exp(-1.0 / (tau_s * SIM_HZ))
+    x = rng.normal(size=(n, dims))
+    for _ in range(2):
+        y = np.empty_like(x)
+        acc = np.zeros(dims)
+        for k in range(n):
+            acc = a * acc + (1 - a) * x[k]
+            y[k] = acc
+        x = y
+    return x / np.sqrt(np.mean(x**2, axis=0))
+
+
+def dipole_field_uT(p, pos, moment):
+    """Field (µT) at points ``p`` (N, 3) m of a dipole of ``moment`` (A·m²) at ``pos``:
+    ``B = μ0/4π (3 (m·r̂) r̂ − m)/|r|³`` (as :func:`acs_jax.sim.hexapod.convert.dipole_field_uT`,
+    written out here so the benchmark does not import MuJoCo)."""
+    r = p - pos
+    d = np.linalg.norm(r, axis=1, keepdims=True)
+    rh = r / d
+    return 1e-7 * (3 * (rh @ moment)[:, None] * rh - moment) / d**3 * 1e6
+
+
+def sim_ideal(kind: str, seconds: float, seed: int):
+    """Ideal motion of scenario ``kind`` with its magnetic disturbance in ``mag``."""
+    from acs_jax.sim.ideal import IdealMotion
+    from acs_jax.sim.trajectory import geomagnetic_field, np_quat_rotate_inv
+
+    rng = np.random.default_rng(1000 * SCENARIOS.index(kind) + seed)
+    h = geomagnetic_field(*SIM_FIELD)
+    ideal = _motion(seconds, rng).build(kind, h)
+    t, q = ideal.t, ideal.quat
+    n = len(t)
+    B = np.zeros((n, 3))       # earth-frame disturbance (µT)
+    bb = np.zeros((n, 3))      # body-frame hard-iron change (µT)
+    if kind == "dipoles_passing":
+        # walking along +x at 0.8 m/s past steel objects / motors 0.25-0.5 m beside the path
+        p = np.column_stack([0.8 * t, np.zeros(n), np.zeros(n)])
+        for x in np.arange(6.0, 0.8 * seconds, 7.0):
+            d = rng.normal(size=3)
+            pos = np.array([x, rng.uniform(0.25, 0.5) * rng.choice([-1, 1]), rng.uniform(-0.2, 0.2)])
+            B += dipole_field_uT(p, pos, rng.uniform(2.0, 6.0) * d / np.linalg.norm(d))
+    elif kind == "ferrous_surroundings":
+        # from 15 s to 45 s (of 60) inside a steel structure: a slowly varying offset of ~40 % of |h|
+        w = np.clip((t - 0.25 * seconds) / 1.0, 0, 1) * np.clip((0.75 * seconds - t) / 1.0, 0, 1)
+        B = 0.4 * np.linalg.norm(h) / np.sqrt(3) * _smooth_noise(n, rng, 3.0) * w[:, None]
+    elif kind == "field_step":
+        # at half time the horizontal field turns by 40° (norm and dip unchanged) and stays
+        ang = np.radians(40.0) * rng.choice([-1, 1]) * (t >= 0.5 * seconds)
+        c, s = np.cos(ang), np.sin(ang)
+        hr = np.column_stack([c * h[0] - s * h[1], s * h[0] + c * h[1], np.full(n, h[2])])
+        B = hr - h
+    elif kind == "magnet_attached":
+        # at a third of the time a magnet gets fixed to the body: 25 µT body-frame offset (0.5 s ramp)
+        d = rng.normal(size=3)
+        ramp = np.clip((t - seconds / 3) / 0.5, 0, 1)
+        bb = 25.0 * d / np.linalg.norm(d) * ramp[:, None]
+    else:
+        raise KeyError(kind)
+    mag = np_quat_rotate_inv(q, h[None] + B) + bb
+    mask = t >= 3.0
+    return IdealMotion(t=t, quat=q, gyr=ideal.gyr, acc=ideal.acc, mag=mag, temp=ideal.temp, name=f"{kind}_s{seed}",
+                       eval_mask=mask, extras=ideal.extras)
+
+
+def sim_trials(quick: bool, seeds: int, seconds: float = 60.0):
+    import jax
+
+    from acs_jax.sim.sensors import SensorModel
+
+    model = SensorModel("bmi088")
+    out = []
+    rates = (50.0, 100.0, 300.0)
+    for kind in SCENARIOS:
+        for seed in range(1 if quick else seeds):
+            ideal = sim_ideal(kind, seconds, seed)
+            key = jax.random.PRNGKey(seed + 17 * SCENARIOS.index(kind))
+            unit = model.draw(jax.random.fold_in(key, 1))
+            M = np.asarray(unit.mag.M, np.float64)
+            b = np.asarray(unit.mag.b, np.float64)
+            for rate in rates:
+                rec = model.corrupt(unit, ideal, jax.random.fold_in(key, int(rate)), rate_hz=rate)
+                # the magnetometer as after a calibration (the unit's true hard/soft iron removed):
+                # what remains is the scenario's disturbance
+                rec = rec.replace(mag=np.linalg.solve(M, (rec.mag - b).T).T, name=f"{ideal.name}@{rate:.0f}Hz")
+                out.append((rec, [f"sim/{kind}/{rate:.0f}Hz"]))
+    return out
+
+
+# ============================================================================ scoring
+def score(q, rec, use_mag, align: bool):
+    from acs_jax.metrics import broad_rmse
+    from acs_jax.metrics_align import aligned_rmse
+
+    q = np.asarray(q, np.float64)
+    if not np.all(np.isfinite(q)):
+        return {"total": float("nan"), "heading": float("nan"), "inclination": float("nan")}
+    if align:
+        return aligned_rmse(q, rec.quat_ref, rec.eval_mask)
+    return broad_rmse(q, rec.quat_ref, rec.eval_mask)
+
+
+def evaluate(trials, methods, align: bool, per_trial: dict, timings: dict, tag: str):
+    """Run every method (9D and 6D) on every trial; fills ``per_trial[name][method]``."""
+    for rec, _ in trials:
+        per_trial.setdefault(rec.name, {})
+    for mname, fn in methods.items():
+        t0 = time.perf_counter()
+        for rec, _ in trials:
+            row = {}
+            for use_mag in (True, False):
+                try:
+                    m = score(fn(rec, use_mag), rec, use_mag, align)
+                except Exception as e:  # a peer failing on one file must not end the run
+                    m = {"total": float("nan"), "heading": float("nan"), "inclination": float("nan"),
+                         "error": f"{type(e).__name__}: {e}"}
+                row["9D" if use_mag else "6D"] = m
+            per_trial[rec.name][mname] = row
+        dt = time.perf_counter() - t0
+        timings.setdefault(tag, {})[mname] = dt
+        print(f"  {tag:10s} {mname:18s} {len(trials):3d} trials  {dt:7.1f} s", flush=True)
+
+
+def summarise(groups: dict[str, list[str]], per_trial: dict) -> dict:
+    out = {}
+    for g, names in groups.items():
+        row = {"trials": len(names)}
+        for mname in METHODS:
+            vals = [per_trial[n][mname] for n in names if mname in per_trial.get(n, {})]
+            if not vals:
+                continue
+            t9 = [v["9D"]["total"] for v in vals]
+            h9 = [v["9D"]["heading"] for v in vals]
+            i6 = [v["6D"]["inclination"] for v in vals]
+            ratio = [per_trial[n][mname]["9D"]["heading"] / per_trial[n]["VQF online"]["9D"]["heading"]
+                     for n in names if "VQF online" in per_trial[n]]
+            worst = int(np.nanargmax(h9)) if np.any(np.isfinite(h9)) else 0
+            row[mname] = {"9D_total": float(np.mean(t9)), "9D_heading": float(np.mean(h9)),
+                          "6D_inclination": float(np.mean(i6)),
+                          "worst_heading_ratio_vqf": float(np.nanmax(ratio)) if ratio else float("nan"),
+                          "worst_heading_trial": names[worst], "worst_heading": float(h9[worst])}
+        out[g] = row
+    return out
+
+
+SHORT = {"ours default": "ours def", "ours tuned_broad": "ours tuned", "VQF online": "VQF on", "VQF offline": "VQF off",
+         "Fusion": "Fusion", "Madgwick b0.12": "Madg .12"}
+METRICS = (("9D_total", "9D total RMSE (deg)"), ("9D_heading", "9D heading RMSE (deg)"),
+           ("6D_inclination", "6D inclination RMSE (deg)"),
+           ("worst_heading_ratio_vqf", "worst trial's 9D heading RMSE / VQF online's (<= 2: no collapse)"))
+
+
+def tables(summary: dict, markdown: bool) -> str:
+    lines = []
+    for key, title in METRICS:
+        if markdown:
+            lines += [f"**{title}**", "", "| group | n | " + " | ".join(SHORT[m] for m in METHODS) + " |",
+                      "|---|---:|" + "---:|" * len(METHODS)]
+        else:
+            lines += [title, f"{'group':38s} {'n':>3s} " + " ".join(f"{SHORT[m]:>10s}" for m in METHODS)]
+        for g, row in summary.items():
+            vals = [row.get(m, {}).get(key, float("nan")) for m in METHODS]
+            if markdown:
+                lines.append(f"| {g} | {row['trials']} | " + " | ".join(f"{v:.2f}" for v in vals) + " |")
+            else:
+                lines.append(f"{g:38s} {row['trials']:3d} " + " ".join(f"{v:10.2f}" for v in vals))
+        lines.append("")
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true",
+                    help="one BROAD trial per group, Rasteiro eV50p and V1000 only, one seed per simulated scenario")
+    ap.add_argument("--seeds", type=int, default=3, help="simulated trials per scenario and rate (default 3)")
+    ap.add_argument("--only", default="broad,decimated,rasteiro,sim", help="comma-separated parts to run")
+    ap.add_argument("--json", default=str(ROOT / "benchmarks" / "results" / "generalisation.json"))
+    args = ap.parse_args(argv)
+    parts = set(args.only.split(","))
+    t_start = time.perf_counter()
+    methods = make_methods()
+    per_trial: dict = {}
+    groups: dict[str, list[str]] = {}
+    timings: dict = {}
+
+    if parts & {"broad", "decimated"}:
+        from acs_jax.sim.decimate import decimate
+
+        trials = broad_trials(args.quick)
+        print(f"BROAD: {len(trials)} trials", flush=True)
+        rates = ([1] if "broad" in parts else []) + ([2, 3, 6] if "decimated" in parts else [])
+        for k in rates:
+            tk = [(decimate(r, k), gs) for r, gs in trials]
+            tag = "broad" if k == 1 else f"broad/{286 / k:.0f}Hz"
+            evaluate(tk, methods, False, per_trial, timings, tag)
+            sfx = "" if k == 1 else f" @{286 / k:.0f}Hz"
+            groups[f"BROAD all{sfx}"] = [r.name for r, _ in tk]
+            for r, gs in tk:
+                for g in gs:
+                    groups.setdefault(f"BROAD {g}{sfx}", []).append(r.name)
+    if "rasteiro" in parts:
+        trials = rasteiro_trials(args.quick)
+        print(f"Rasteiro: {len(trials)} trials", flush=True)
+        evaluate(trials, methods, True, per_trial, timings, "rasteiro")
+        for r, gs in trials:
+            groups.setdefault(f"Rasteiro {gs[0]}", []).append(r.name)
+    if "sim" in parts:
+        trials = sim_trials(args.quick, args.seeds)
+        print(f"simulated: {len(trials)} trials", flush=True)
+        evaluate(trials, methods, False, per_trial, timings, "sim")
+        for r, gs in trials:
+            groups.setdefault(gs[0], []).append(r.name)
+
+    summary = summarise(groups, per_trial)
+    print()
+    print(tables(summary, markdown=False))
+    md = tables(summary, markdown=True)
+    seconds = time.perf_counter() - t_start
+    print(f"total {seconds:.0f} s")
+    try:
+        from benchmarks._common import machine
+
+        mach = machine()
+    except Exception:
+        mach = platform.processor()
+    out = {
+        "benchmark": "generalisation",
+        "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "machine": mach, "platform": platform.platform(),
+        "command": "python benchmarks/generalisation.py " + " ".join(argv if argv is not None else sys.argv[1:]),
+        "methods": {k: (v.files if isinstance(v, Ours) else k) for k, v in methods.items()},
+        "seconds": seconds, "timings_s": timings,
+        "groups": {g: names for g, names in groups.items()},
+        "summary": summary, "per_trial": per_trial, "markdown": md,
+    }
+    Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+    from acs_jax.atomic import atomic_write
+
+    with atomic_write(args.json) as f:
+        json.dump(out, f, indent=1, default=float)
+    print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
