@@ -276,3 +276,16 @@ def test_every_command_refuses_out_over_input(rec_csv, tmp_path, capsys):
         assert _run(argv) == 2, argv
         assert "refusing to overwrite an input" in _err_line(capsys), argv
     assert rec_csv.read_bytes() == before and cfg.read_text() == "[tune]\n"
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root reads files whatever their mode")
+def test_unreadable_input_names_the_errno(tmp_path, capsys):
+    p = tmp_path / "locked.hdf5"
+    p.write_bytes((FIXTURES / "broad_02_excerpt.hdf5").read_bytes())
+    p.chmod(0)
+    try:
+        assert _run(["estimate", p, "--out", tmp_path / "o.csv"]) == 2
+    finally:
+        p.chmod(0o644)
+    line = _err_line(capsys)
+    assert "EACCES" in line and "corrupt" not in line

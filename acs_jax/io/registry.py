@@ -123,6 +123,9 @@ def load_recording(path: str | Path, format: str | None = None, *, imu_topic: st
         raise RecordingError(f"{path}: is a directory, expected a recording file")
     if path.exists() and path.is_file() and path.stat().st_size == 0:
         raise RecordingError(f"{path}: empty file")
+    if path.is_file():  # unreadable (EACCES …): the OS error itself, not "truncated or corrupt?" from a reader
+        with open(path, "rb"):
+            pass
     csv_kw = {"validate": validate, "mag_units": mag_units, "repair_timestamps": repair_timestamps}
     if kind == "csv":
         return load_csv(path, None, **csv_kw)
