@@ -32,6 +32,7 @@ quaternions come back (no per-sample diagnostics).
 from __future__ import annotations
 
 import ctypes
+import functools
 import hashlib
 import json
 import os
@@ -107,6 +108,7 @@ def _firmware_src() -> Path:
     return wheel if wheel.is_dir() else _PKG.parent / "firmware_export"
 
 
+@functools.lru_cache(maxsize=1)
 def _code_fingerprint() -> bytes:
     """SHA-256 over the sources that decide the exported header and library: the C, the
     binding, and the Python that reads parameter files and computes the constants."""

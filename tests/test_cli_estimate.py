@@ -264,9 +264,16 @@ def test_csv_rows_round_trip():
     a = rng.uniform(-180, 180, (n, 3)).astype(np.float32)
     rows = np.concatenate([t[:, None], q.astype(np.float64), a.astype(np.float64)], axis=1)
     text = est_mod._format_rows(rows[:1500]) + est_mod._format_rows(rows[1500:])
+    from acs_jax.io.fastcsv import format_rows_py
+
+    # the compiled formatter (where there is a compiler) and Python's % give the same text
+    assert text == format_rows_py(rows)
+    ref = "".join(",".join([("%.15g" % r[0]) if float("%.15g" % r[0]) == r[0] else "%.17g" % r[0]]
+                           + ["%.9g" % x for x in r[1:]]) + "\n" for r in rows)
+    assert text == ref
     back = np.array([[float(v) for v in line.split(",")] for line in text.splitlines()])
     np.testing.assert_array_equal(back[:, 0], t)
     np.testing.assert_array_equal(back[:, 1:5].astype(np.float32), q)
     np.testing.assert_array_equal(back[:, 5:].astype(np.float32), a)
     assert text.splitlines()[1].startswith("0.00349650349650")  # t = 1/286 s: 17 digits where needed
-    assert "%.15g" % 0.25 in est_mod._format_rows(np.array([[0.25] + [0.5] * 7]))  # short where they read back
+    assert est_mod._format_rows(np.array([[0.25] + [0.5] * 7])) == "0.25" + ",0.5" * 7 + "\n"  # short where they read back

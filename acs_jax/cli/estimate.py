@@ -8,7 +8,8 @@ Output CSV (one row per input sample, header exactly)::
 comparable with BROAD's ``opt_quat``; NED as ``q_ned = q_(ENU→NED) ⊗ q_enu``); roll, pitch,
 yaw the z-y'-x'' angles of that frame (:func:`acs_jax.io.quat_np.to_rpy`), in degrees.
 Numbers are written with ``%.9g`` (9 significant digits: every float32 result reads back
-exactly), ``t`` with ``%.15g`` where that reads back as the same float64, else ``%.17g``.
+exactly), ``t`` with ``%.15g`` where that reads back as the same float64, else ``%.17g``
+(:mod:`acs_jax.io.fastcsv`: about 6x faster than Python's formatting).
 An output ending in ``.mcap`` is written by :mod:`acs_jax.io.mcap_io` instead. Outputs
 are written atomically: on any error no (partial) file is left.
 
@@ -121,21 +122,13 @@ def attitude_table(t, q_enu, frame: str = "enu") -> AttitudeTable:
     return AttitudeTable(t, q_enu, frame)
 
 
-def _t_format(t: np.ndarray) -> str:
-    """``%.15g`` if it reads back as the same float64 for the whole block, else ``%.17g``."""
-    s = ("%.15g," * t.shape[0]) % tuple(t.tolist())
-    back = np.fromstring(s, dtype=np.float64, sep=",")
-    return "%.15g" if back.shape == t.shape and np.array_equal(back, t) else "%.17g"
-
-
 def _format_rows(rows: np.ndarray) -> str:
-    """CSV text of (k, 8) rows: one C-level ``%`` over the block (about 4x faster than ``repr``
-    per value); quaternion and angles ``%.9g`` (float32 round trip), ``t`` see :func:`_t_format`."""
-    k = rows.shape[0]
-    if k == 0:
-        return ""
-    fmt = _t_format(rows[:, 0]) + ",%.9g" * (rows.shape[1] - 1) + "\n"
-    return (fmt * k) % tuple(rows.ravel().tolist())
+    """CSV text of (k, 8) rows (:func:`acs_jax.io.fastcsv.format_rows`: a compiled formatter
+    where a C compiler is found, else Python's ``%``, the same text): quaternion and angles
+    ``%.9g`` (float32 round trip), ``t`` ``%.15g`` where that reads back, else ``%.17g``."""
+    from acs_jax.io.fastcsv import format_rows
+
+    return format_rows(rows, (0,))
 
 
 def write_attitude_csv(path, table, block: int = 16384) -> None:
