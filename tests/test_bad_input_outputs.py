@@ -289,3 +289,39 @@ def test_unreadable_input_names_the_errno(tmp_path, capsys):
         p.chmod(0o644)
     line = _err_line(capsys)
     assert "EACCES" in line and "corrupt" not in line
+
+
+def test_error_after_an_interrupt_counts_as_the_interrupt(rec_csv, tmp_path, monkeypatch, capsys):
+    """Ctrl-C also kills child processes (the C backend's compiler): the error that follows is the interrupt (130)."""
+    import acs_jax.cli.estimate as e
+    from acs_jax.atomic import note_interrupt
+    from acs_jax.cli.main import CLIError
+
+    def dying(*a, **k):
+        note_interrupt()  # what the SIGINT handler does
+        raise CLIError("gcc: terminated by signal 2")
+
+    monkeypatch.setattr(e, "estimate_quat", dying)
+    out = tmp_path / "att.csv"
+    out.write_text("old")
+    assert _run(["estimate", rec_csv, "--out", out]) == 130
+    assert "interrupted" in capsys.readouterr().err
+    assert out.read_text() == "old"
+
+
+def test_interrupt_flag_does_not_outlive_the_command(rec_csv, tmp_path, monkeypatch):
+    from acs_jax.atomic import atomic_write, interrupted
+
+    import acs_jax.cli.estimate as e
+    from acs_jax.atomic import note_interrupt
+
+    def dying(*a, **k):
+        note_interrupt()
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(e, "estimate_quat", dying)
+    assert _run(["estimate", rec_csv, "--out", tmp_path / "o.csv"]) == 130
+    assert not interrupted()
+    with atomic_write(tmp_path / "later.txt") as f:  # a library write after the command still works
+        f.write("x")
+    assert (tmp_path / "later.txt").read_text() == "x"

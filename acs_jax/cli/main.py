@@ -121,6 +121,7 @@ def _sigint_flag():
     finally:
         signal.signal(signal.SIGINT, old)
         sys.unraisablehook = old_hook
+        clear_interrupt()  # the flag belongs to this run: library callers after it write again
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -139,8 +140,13 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         with _sigint_flag():
-            _refuse_outputs_over_inputs(args)
-            rc = int(args.func(args) or 0)
+            try:
+                _refuse_outputs_over_inputs(args)
+                rc = int(args.func(args) or 0)
+            except Exception:
+                if interrupted():  # e.g. a compiler child killed by the same Ctrl-C: an interrupt, not an error
+                    raise KeyboardInterrupt from None
+                raise
             if interrupted():  # a Ctrl-C swallowed on the way: the run does not count
                 raise KeyboardInterrupt
             return rc
