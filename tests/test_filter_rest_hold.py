@@ -13,7 +13,7 @@ import dataclasses
 import numpy as np
 
 from acs_jax.export.host import host_filter
-from acs_jax.filter import FilterParams, run, to_inputs
+from acs_jax.filter import FilterConfig, FilterParams, run, to_inputs
 from acs_jax.metrics import error_angles
 from acs_jax.rotation import quat_to_rpy
 from synth import constant_rate, static_pose
@@ -21,7 +21,8 @@ from tests.firmware_helpers import TOL_DEG, angle_deg, jax_run, simulate
 
 # 50 and 100 Hz recordings here: corrections every 2nd sample (25 / 50 Hz; the default 12 is
 # meant for BROAD's 286 Hz: at 50 Hz it would correct at 4 Hz, measured +40 % static wander)
-P = FilterParams.default().replace(correct_every=2)
+P = FilterParams.default()
+CFG = FilterConfig(correct_every=2)
 
 
 def _noisy(rec, seed, gyr_sigma=0.01, acc_sigma=0.05):
@@ -36,7 +37,7 @@ def test_hold_reduces_the_static_wander_of_roll_and_pitch():
     start = 10 * 50
     p2p = {}
     for hold in (0.0, 1.0):
-        q = np.asarray(run(P.replace(rest_hold=hold), to_inputs(rec)).q)
+        q = np.asarray(run(P.replace(rest_hold=hold), CFG, to_inputs(rec)).q)
         rp = np.rad2deg(np.asarray(quat_to_rpy(q))[start:, :2])
         p2p[hold] = float((rp.max(0) - rp.min(0)).max())
         inc = np.rad2deg(np.asarray(error_angles(q, rec.quat_ref.astype(np.float32))[2]))[start:]
@@ -48,7 +49,7 @@ def test_hold_is_off_in_motion():
     rec = _noisy(constant_rate((0.3, -0.2, 0.6), seconds=20.0, fs=100.0, t_static=2.0), seed=1, gyr_sigma=0.002)
     errs = {}
     for hold in (0.0, 1.0):
-        q = np.asarray(run(P.replace(rest_hold=hold), to_inputs(rec)).q)
+        q = np.asarray(run(P.replace(rest_hold=hold), CFG, to_inputs(rec)).q)
         errs[hold] = np.rad2deg(np.asarray(error_angles(q, rec.quat_ref.astype(np.float32))[0]))[300:]
     assert errs[1.0].max() < 1.0
     assert abs(errs[1.0].mean() - errs[0.0].mean()) < 0.1
@@ -60,7 +61,8 @@ def test_c_equals_jax_with_the_hold_on():
     v = simulate(n, seed=5)
     v["gyr"][1200:2000] = 0.01 + np.random.default_rng(5).normal(0, 0.005, (800, 3)).astype(np.float32)
     for use_mag in (True, False):
-        f = host_filter(params, use_mag=use_mag)
+        f = host_filter(params, config=CFG.replace(use_mag=use_mag))
         f.reset()
-        err = angle_deg(f.run(v["gyr"], v["acc"], v["mag"], v["temp"], v["dt"])[0], jax_run(params, **v, use_mag=use_mag))
+        err = angle_deg(f.run(v["gyr"], v["acc"], v["mag"], v["temp"], v["dt"])[0],
+                        jax_run(params, **v, use_mag=use_mag, correct_every=CFG.correct_every))
         assert err.max() <= TOL_DEG, f"use_mag={use_mag}: max {err.max():.2e} deg"
