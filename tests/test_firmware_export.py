@@ -126,8 +126,8 @@ def test_settings_defaults_come_from_the_config():
 def test_ctypes_mirror_matches_the_c_struct_field_by_field(tmp_path):
     """A C program prints sizeof/offsetof of every acs_state field (names parsed from
     acs_state.h, the one C description); the ctypes Structure must agree on names, order,
-    offsets and sizes, and the JAX state's flat names must all be C fields (but the
-    diagnostics gates, which the C does not keep)."""
+    offsets and sizes, and the JAX state's flat names must all be C fields (but those
+    listed in ``c_lacks``)."""
     import ctypes
 
     text = (FIRMWARE_SRC / "acs_state.h").read_text()
@@ -165,7 +165,11 @@ def test_ctypes_mirror_matches_the_c_struct_field_by_field(tmp_path):
         from acs_jax.filter.state import flat_names
     except ImportError:
         pytest.skip("acs_jax.filter.state.flat_names not available")
-    missing = set(flat_names()) - set(c_names) - {"acc_gate", "mag_gate"}
+    # JAX fields the C has no use for, by name (a new one must be added here on purpose):
+    # the gates are diagnostics (Output); the clip flags act only with a sensor range
+    # (issue 16, D9), which the C does not take yet: without one the JAX ignores them too
+    c_lacks = {"acc_gate", "mag_gate", "acc_clip", "gyr_clip"}
+    missing = set(flat_names()) - set(c_names) - c_lacks
     assert not missing, f"JAX state fields with no C field: {sorted(missing)}"
 
 
