@@ -16,7 +16,9 @@ Two backends compute the same filter (equal within float32 rounding, tests/test_
     the header (JAX computes its constants) and compiles the library; the library's path
     is then kept in an index under :func:`cache_root` keyed by the parameter file's bytes
     (and calibration, settings, the C and header-generating sources), so a later run with
-    the same files loads the library with ``ctypes`` and never imports JAX.
+    the same files loads the library with ``ctypes`` and never imports JAX. For files and
+    defaults the first build runs in a helper process too (:func:`start_c_build`), so the
+    calling process never imports JAX and its memory stays that of the data.
 ``jax``
     :func:`acs_jax.filter.run` with the :class:`~acs_jax.filter.Quaternions` reducer, in
     fixed chunks of :data:`JAX_CHUNK` samples (the last padded with invalid samples), so
@@ -43,7 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["estimate", "Estimate", "FilterSource", "SourceError", "filter_quaternions", "cache_root",
+__all__ = ["estimate", "Estimate", "FilterSource", "SourceError", "filter_quaternions", "start_c_build", "cache_root",
            "enable_jax_cache", "have_compiler", "choose_backend", "BACKENDS", "JAX_CHUNK"]
 
 BACKENDS = ("auto", "c", "jax")
@@ -243,20 +245,81 @@ def _index_path(key: str) -> Path:
     return cache_root() / "fast" / f"{key}.json"
 
 
-def _c_filter(src: FilterSource, use_mag: bool):
-    """``(runner with .run(g, a, m, temp, dt) -> (q, rpy), effective use_mag)``."""
+def _index_entry(key: str | None):
+    if key is None:
+        return None
+    try:
+        entry = json.loads(_index_path(key).read_text())
+        if Path(entry["lib"]).is_file():
+            return entry
+    except (OSError, ValueError, KeyError, TypeError):
+        pass
+    return None
+
+
+_pending: dict = {}  # key -> Popen of a helper process exporting and compiling the C
+
+
+def _files_only(src: FilterSource) -> bool:
+    """Whether a helper process can rebuild ``src`` from its arguments (files or defaults)."""
+    return src.config_spec is None and all(x is None or FilterSource._is_path(x)
+                                           for x in (src.params_spec, src.calib_spec))
+
+
+def start_c_build(src: FilterSource, use_mag: bool) -> None:
+    """Start exporting and compiling the C filter for ``src`` in a helper process (JAX is
+    imported there, not here) unless the index has it; :func:`_c_filter` waits for it. The
+    command line starts it before reading the recording, so both run at once."""
+    if not have_compiler() or not _files_only(src):
+        return
     key = src.c_key(use_mag)
-    if key is not None:
-        try:
-            entry = json.loads(_index_path(key).read_text())
-            if Path(entry["lib"]).is_file():
-                return _CLib(entry["lib"]), bool(entry["use_mag"])
-        except (OSError, ValueError, KeyError, TypeError):
-            pass
+    if key is None or key in _pending or _index_entry(key) is not None:
+        return
+    import subprocess
+
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(_PKG.parent), os.environ.get("PYTHONPATH", "")])}
+    args = ["" if x is None else os.fspath(x) for x in (src.params_spec, src.calib_spec)]
+    _pending[key] = subprocess.Popen(
+        [sys.executable, "-c", "import sys; from acs_jax.api import _build_child; sys.exit(_build_child(sys.argv[1:]))",
+         *args, "1" if use_mag else "0"], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL, env=env)
+
+
+def _build_child(argv) -> int:
+    """Helper process of :func:`start_c_build`: export, compile, write the index entry."""
+    params, calib, use_mag = argv[0] or None, argv[1] or None, argv[2] == "1"
+    try:
+        _c_filter_cold(FilterSource(params, None, calib), use_mag)
+    except Exception:  # noqa: BLE001 - the parent repeats the build in-process and reports the error
+        return 1
+    return 0
+
+
+def _c_filter(src: FilterSource, use_mag: bool):
+    """``(runner with .run(g, a, m, temp, dt) -> (q, rpy), effective use_mag)``: the indexed
+    library if there is one; else built in a helper process (files and defaults) or here."""
+    key = src.c_key(use_mag)
+    entry = _index_entry(key)
+    if entry is None and key is not None and _files_only(src) and have_compiler():
+        if key not in _pending:
+            start_c_build(src, use_mag)
+        proc = _pending.pop(key, None)
+        if proc is not None:
+            proc.wait()
+            entry = _index_entry(key)
+    if entry is not None:
+        return _CLib(entry["lib"]), bool(entry["use_mag"])
+    return _c_filter_cold(src, use_mag)
+
+
+def _c_filter_cold(src: FilterSource, use_mag: bool):
+    """Export the header (JAX), build the library (:func:`acs_jax.export.host.host_filter`),
+    index it by :meth:`FilterSource.c_key`; returns the host binding's :class:`CFilter`."""
     import inspect
 
     from acs_jax.export.host import host_filter
 
+    key = src.c_key(use_mag)
     params, cfg, calib = src.load()
     cfg = cfg.replace(use_mag=bool(cfg.use_mag and use_mag))
     kw = {"config": cfg} if "config" in inspect.signature(host_filter).parameters else {"use_mag": cfg.use_mag}

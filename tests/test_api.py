@@ -92,24 +92,34 @@ def test_config_reaches_the_c(rec, tmp_path):
 
 
 @needs_cc
-def test_warm_c_run_needs_no_jax(rec, tmp_path):
-    """Cold: export + compile + index entry; warm (same files): ctypes only, no JAX imported,
-    the same numbers bit for bit."""
+def test_c_runs_without_jax_and_matches_the_host_binding(rec, tmp_path):
+    """Cold: the header is exported and the library compiled in a helper process, indexed by
+    the files' bytes; warm: ctypes only. Neither imports JAX into the calling process, and
+    both give, bit for bit, what the host binding (CFilter.run in this process) gives."""
+    import os
+
+    from acs_jax.export.host import host_filter
+    from acs_jax.filter import FilterConfig, FilterParams
+
     env_cache = tmp_path / "cache"
     np.savez(tmp_path / "x.npz", gyr=rec.gyr, acc=rec.acc, mag=rec.mag, t=rec.t)
     code = ("import sys, numpy as np, acs_jax; d = np.load(sys.argv[1]); "
             "r = acs_jax.estimate(d['gyr'], d['acc'], d['mag'], t=d['t'], backend='c'); "
             "np.save(sys.argv[2], r.quat); print('jax' in sys.modules)")
-    env = {**__import__("os").environ, "ACS_JAX_CACHE": str(env_cache)}
+    env = {**os.environ, "ACS_JAX_CACHE": str(env_cache)}
     out = []
     for k in range(2):
         p = subprocess.run([sys.executable, "-c", code, str(tmp_path / "x.npz"), str(tmp_path / f"q{k}.npy")],
                            capture_output=True, text=True, env=env, timeout=600)
         assert p.returncode == 0, p.stderr
         out.append(p.stdout.strip())
-    assert out == ["True", "False"]  # the cold run exported the header with JAX; the warm one did not
+    assert out == ["False", "False"]
     assert len(list((env_cache / "fast").glob("*.json"))) == 1
-    np.testing.assert_array_equal(np.load(tmp_path / "q0.npy"), np.load(tmp_path / "q1.npy"))
+    q0, q1 = np.load(tmp_path / "q0.npy"), np.load(tmp_path / "q1.npy")
+    np.testing.assert_array_equal(q0, q1)
+    f = host_filter(FilterParams.default(), config=FilterConfig())
+    q_host, _ = f.run(rec.gyr, rec.acc, rec.mag, None, rec.dt)
+    np.testing.assert_array_equal(q0, q_host)
 
 
 def test_ned_frame_and_timing_forms(rec, jax_est):

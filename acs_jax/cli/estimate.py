@@ -155,6 +155,10 @@ def main(args) -> int:
         mcap_io = mcap_module(f"--out {out}")
     check_max_gap(args)
     src = filter_source(args)
+    if args.backend != "jax":  # export + compile (first run) beside the loading, in a helper process
+        from acs_jax.api import start_c_build
+
+        start_c_build(src, not args.no_mag)
     rec = load_input(args.input, args)
     use_mag = not args.no_mag
     if use_mag and not rec.has_mag:

@@ -207,6 +207,10 @@ def main(args) -> int:
         refuse_output_over_input(args.json, input_files(args), "--json")
     src = filter_source(args)
     check_max_gap(args)
+    if args.backend != "jax":  # export + compile (first run) beside the loading, in a helper process
+        from acs_jax.api import start_c_build
+
+        start_c_build(src, not args.no_mag)
     paths = expand_inputs(args.inputs, with_origin=True)
     recs = []
     for p, from_dir in tqdm(paths, desc="loading", unit="file", file=sys.stderr, disable=len(paths) < 2):
