@@ -6,8 +6,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from acs_jax.config import CONFIG_DIR, load_filter_params, read_toml
-from acs_jax.filter import FilterParams
+from acs_jax.config import CONFIG_DIR, load_filter, load_filter_params, read_toml
+from acs_jax.filter import FilterConfig, FilterParams
 
 ALL = sorted(CONFIG_DIR.rglob("*.toml"))
 
@@ -37,7 +37,11 @@ def test_every_config_loads(path):
     k = kind(path)
     assert k != "unknown", f"{path}: no reader knows this file"
     if k == "filter":
-        p = load_filter_params(path)
+        p, cfg = load_filter(path)
+        # the [config] table (structure) is read as written; absent keys take the defaults
+        table = read_toml(path).get("config", {})
+        assert cfg == FilterConfig(**table)
+        assert p.dtype == np.dtype(cfg.dtype)
         vals = p.values()
         assert set(vals) == set(FilterParams.names())
         assert all(np.isfinite(v) for v in vals.values())
@@ -62,7 +66,16 @@ def test_every_config_loads(path):
 
 
 def test_default_toml_equals_the_documented_defaults():
-    assert load_filter_params(CONFIG_DIR / "default.toml").values() == FilterParams.default().values()
+    p, cfg = load_filter(CONFIG_DIR / "default.toml")
+    assert p.values() == FilterParams.default().values()
+    assert cfg == FilterConfig()
+
+
+def test_shipped_parameter_files_keep_their_schedule():
+    # the paper's per-sample filter and the tuned sets (tuned with corrections every 12th sample)
+    assert load_filter(CONFIG_DIR / "paper_nesl.toml")[1].correct_every == 1
+    for name in ("tuned_broad.toml", "tuned_broad_6d.toml"):
+        assert load_filter(CONFIG_DIR / name)[1].correct_every == 12
 
 
 def test_invalid_parameter_values_are_refused(tmp_path):
@@ -73,3 +86,9 @@ def test_invalid_parameter_values_are_refused(tmp_path):
     bad.write_text("[filter]\nno_such = 1.0\n")
     with pytest.raises(ValueError, match="unknown parameter"):
         load_filter_params(bad)
+    bad.write_text("[filter]\n[config]\ncorrect_every = 1.5\n")
+    with pytest.raises(ValueError, match=r"bad\.toml: .*correct_every must be a whole number"):
+        load_filter(bad)
+    bad.write_text("[filter]\n[config]\ndtype = \"float16\"\n")
+    with pytest.raises(ValueError, match=r"bad\.toml: .*dtype"):
+        load_filter(bad)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from acs_jax.config import CONFIG_DIR, load_filter_params
+from acs_jax.config import CONFIG_DIR
 from acs_jax.metrics import error_angles, rmse_deg
 from acs_jax.tune.config import load_tune_config
 from acs_jax.tune.losses import LossSpec, penalty, reduce_losses, sample_loss
@@ -110,10 +110,13 @@ def test_tuning_configs_load(name):
 def test_tuned_parameter_files_load(name):
     from acs_jax.config import read_toml
 
-    p = load_filter_params(CONFIG_DIR / name)
+    from acs_jax.config import load_filter
+
+    p, fcfg = load_filter(CONFIG_DIR / name)
     meta = read_toml(CONFIG_DIR / name)["tuning"]
     cfg = load_tune_config(CONFIG_DIR / meta["config"])
     assert meta["mode"] == ("9D" if cfg.settings.use_mag else "6D")
+    assert fcfg.use_mag == cfg.settings.use_mag  # the [config] table says which filter the values are for
     vals = p.values()
     assert all(np.isfinite(v) for v in vals.values())
     assert set(meta["free"]) == set(cfg.free.filter)
