@@ -28,7 +28,20 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
+
+
+class _LazyNumpy:
+    """``numpy``, imported on first use: ``acs-jax`` imports this module before it installs its
+    Ctrl-C handler, and NumPy's import is most of that time (a Ctrl-C in it was a traceback)."""
+
+    def __getattr__(self, name):
+        import numpy
+
+        globals()["np"] = numpy
+        return getattr(numpy, name)
+
+
+np = _LazyNumpy()
 
 __all__ = ["Recording", "RecordingError", "default_max_gap", "find_gaps", "split_at_gaps"]
 

@@ -77,6 +77,21 @@ def describe_os_error(e: OSError) -> str:
     return f"{where}{what}" + (f" [{name}]" if name else "")
 
 
+def _early_sigint() -> None:
+    """Ctrl-C while the command's modules are imported (NumPy, JAX): exit 130 quietly (nothing
+    has been written yet); :func:`_sigint_flag` takes over once the command runs."""
+
+    def handler(signum, frame):
+        sys.stderr.write("acs-jax: interrupted\n")
+        sys.stderr.flush()
+        os._exit(130)
+
+    try:
+        signal.signal(signal.SIGINT, handler)
+    except ValueError:
+        pass
+
+
 def _refuse_outputs_over_inputs(args) -> None:
     """Every command: ``--out``/``--json`` must not be (a hard link of) a file it reads (D1;
     :func:`acs_jax.cli.common.refuse_output_over_input`)."""
@@ -127,6 +142,8 @@ def _sigint_flag():
 def main(argv: list[str] | None = None) -> int:
     as_process = argv is None  # the console entry point (tests pass argv and keep their process)
     argv = sys.argv[1:] if argv is None else argv
+    if as_process:
+        _early_sigint()
     # Parse only the chosen subcommand's module (fast --help of one command).
     only = next((a for a in argv if not a.startswith("-")), None)
     if only not in COMMANDS:
