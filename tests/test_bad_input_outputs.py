@@ -325,3 +325,16 @@ def test_interrupt_flag_does_not_outlive_the_command(rec_csv, tmp_path, monkeypa
     with atomic_write(tmp_path / "later.txt") as f:  # a library write after the command still works
         f.write("x")
     assert (tmp_path / "later.txt").read_text() == "x"
+
+
+def test_ros2_bag_directory_is_read_without_format(tmp_path):
+    pytest.importorskip("mcap")
+    from acs_jax.io import load_recording
+    from acs_jax.io.mcap_io import save_ros2_bag
+
+    rec = load_recording(FIX)
+    bag = save_ros2_bag(rec, tmp_path / "bag")
+    got = load_recording(bag)
+    assert got.n == rec.n
+    np = pytest.importorskip("numpy")
+    np.testing.assert_allclose(got.gyr, rec.gyr, rtol=1e-6)

@@ -118,9 +118,11 @@ def load_recording(path: str | Path, format: str | None = None, *, imu_topic: st
     from acs_jax.io.validate import validate as _validate
 
     path = Path(path)
-    kind = resolve_format(path, format)
-    if path.is_dir():
+    if path.is_dir() and format is None and (path / "metadata.yaml").exists():
+        format = "mcap"  # a ROS 2 bag directory
+    if path.is_dir() and format != "mcap":
         raise RecordingError(f"{path}: is a directory, expected a recording file")
+    kind = resolve_format(path, format)
     if path.exists() and path.is_file() and path.stat().st_size == 0:
         raise RecordingError(f"{path}: empty file")
     if path.is_file():  # unreadable (EACCES …): the OS error itself, not "truncated or corrupt?" from a reader
