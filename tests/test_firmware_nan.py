@@ -23,7 +23,9 @@ KEYS = ("gyr", "acc", "mag", "temp", "dt")
 def _with_holes():
     v = {k: load_vector("broad_02_slow_rotation")[k].copy() for k in KEYS}
     bad = np.zeros(len(v["dt"]), bool)
-    for k, idx, col, val in (("gyr", 700, 0, np.nan), ("acc", slice(1201, 1204), 2, np.inf), ("mag", 1500, 1, np.nan),
+    for k, idx, col, val in (("gyr", 0, 1, np.nan), ("dt", 1, None, np.inf),  # before the filter has started
+                             ("mag", 30, 0, np.inf),  # during coarse alignment (0.2 s = 57 samples)
+                             ("gyr", 700, 0, np.nan), ("acc", slice(1201, 1204), 2, np.inf), ("mag", 1500, 1, np.nan),
                              ("dt", 1800, None, np.nan), ("temp", 2100, None, -np.inf), ("gyr", 2300, 2, -np.inf),
                              ("acc", slice(2400, 2412), 0, np.nan)):  # 12 in a row: a whole correction interval
         if col is None:
@@ -46,6 +48,8 @@ def test_nan_samples_hold_the_attitude_and_match_jax(params, use_mag):
     q, rpy = f.run(*(v[k] for k in KEYS))
     assert np.all(np.isfinite(q)) and np.all(np.isfinite(rpy))
     k = np.flatnonzero(bad)
+    k = k[k > 1]  # samples 0 and 1 have no previous output: the initial attitude is held
+    assert np.array_equal(q[:2], np.tile(np.float32([1, 0, 0, 0]), (2, 1)))
     assert np.array_equal(q[k].view(np.uint32), q[k - 1].view(np.uint32)), "a missing sample moved the attitude"
     # reference: the JAX with the same samples marked missing (NaNs replaced, so the
     # reference cannot be driven by them)
