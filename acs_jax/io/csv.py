@@ -362,8 +362,8 @@ def suggest_mapping(header: list[str], delimiter: str = ",", path: str | Path = 
     if other is not None:  # one column: the file is likely split by another delimiter
         header = header[0].split() if other == " " else [c.strip() for c in header[0].split(other)]
     guess = _guess_columns(header)
-    lines = ["# To read this layout, write a mapping file (e.g. mapping.toml; guesses below: check them) and pass "
-             f"--format mapping.toml:"]
+    lines = [f"# To read {Path(path).name}, save these lines as a mapping file (e.g. mapping.toml; the columns and "
+             "units are guessed from the names: check them) and pass --format mapping.toml:"]
     fmt_lines = ["[format]"]
     if other is not None:
         label = "\\t" if other == "\t" else other
