@@ -379,3 +379,13 @@ def test_plain_npz_sampling_rate_zero(tmp_path, rec):
     p = tmp_path / "plain.npz"
     np.savez(p, gyr=rec.gyr, acc=rec.acc, sampling_rate=np.array(0.0))
     assert "sampling_rate = 0: must be a positive" in _err(load_recording, p)
+
+
+def test_microtesla_numbers_declared_gauss(tmp_path, rec):
+    """The other direction: µT numbers declared gauss are 100× too large after conversion."""
+    p = tmp_path / "ut.csv"
+    save_csv(rec, p)
+    m = _toml(tmp_path, '[columns]\nt = "t"\ngyr = ["gyr_x", "gyr_y", "gyr_z"]\nacc = ["acc_x", "acc_y", "acc_z"]\n'
+                        'mag = ["mag_x", "mag_y", "mag_z"]\n[units]\nmag = "gauss"\n')
+    assert "looks like uT although gauss was declared" in _err(load_recording, p, str(m))
+    assert "looks like uT although gauss" in _err(load_recording, p, mag_units="gauss")

@@ -36,7 +36,7 @@ deg/s can have small numbers, so magnitude alone cannot decide. Two tests:
    External acceleration and noise only add scatter to ``Δu``, not bias.
 
 *Magnetometer* (gross factors only, since hard-iron offsets and nearby magnets are common):
-a median ``‖m‖`` outside 5–5000 µT is an error naming the unit that would put the file's own
+a median ``‖m‖`` outside 5–2000 µT is an error naming the unit that would put the file's own
 numbers at 15–150 µT (tesla, mT, gauss, µT or nT); numbers of norm ≈ 1 are also suggested
 to be direction-only data (``--mag-units au``); a magnetometer reading zero in every sample
 suggests ``--no-mag``. Declared ``au`` (direction only) skips the range test.
@@ -263,7 +263,7 @@ def _check_mag(rec, where, declared):
         raise RecordingError(f"{where}: the magnetometer reads zero in every sample (no magnetometer fitted?); "
                              "pass --no-mag to run 6-axis")
     u = mag_unit(declared)
-    if u == "au" or 5.0 <= med <= 5000.0:
+    if u == "au" or 5.0 <= med <= 2000.0:
         return
     raw = med / _MAG_FACTOR[u]  # the file's own numbers
     hints = []
