@@ -10,6 +10,7 @@ import pytest
 
 from conftest import data_root, needs_data
 from acs_jax.calibration.model import Calibration
+from acs_jax.filter.config import FilterConfig
 from acs_jax.filter.params import FilterParams
 from acs_jax.tune.free import FreeSet
 from acs_jax.tune.losses import LossSpec
@@ -21,6 +22,7 @@ T = 2000
 CHUNK = 100
 FREE = FreeSet(("acc_noise", "gyr_noise", "mag_noise", "acc_gate_threshold"), ("gyr_b",))
 SPEC = LossSpec(w_total=1.0, reduce="rmse")
+CFG = FilterConfig(dtype="float64")  # default schedule (correct_every 12), 9-axis
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +41,7 @@ def vg():
     def f(theta, data):
         def loss(th):
             p, c = FREE.merge(th, base, calib)
-            return dataset_loss(p, c, data, SPEC, True, CHUNK)[0]
+            return dataset_loss(p, CFG, c, data, SPEC, CHUNK)[0]
 
         return jax.value_and_grad(loss)(theta)
 

@@ -9,9 +9,9 @@ import pytest
 
 from acs_jax.filter import to_inputs
 from acs_jax.metrics import error_angles
-from acs_jax.tune.losses import LossSpec
+from acs_jax.tune.losses import LossSpec, reduce_losses, sample_loss
 from acs_jax.tune.madgwick import MadgwickParams, madgwick_init, madgwick_run, madgwick_step
-from acs_jax.tune.objective import dataset_loss, make_data
+from acs_jax.tune.objective import make_data
 from acs_jax.tune.search import grid_search, quasi_newton
 from acs_jax.tune.synthetic import synthetic_recording
 
@@ -40,9 +40,16 @@ def test_gradient_reaches_grid_optimum_with_20x_fewer_evaluations(rec):
     spec = LossSpec.for_6d()
     data = make_data([rec], 100)
 
+    x = jax.tree.map(lambda a: a[0], data.inputs)  # the one recording (padded to a multiple of 100)
+
     def loss(raw):
-        p = MadgwickParams(raw={"beta": raw})
-        return dataset_loss(p, None, data, spec, False, 100, step_fn=madgwick_step, init_fn=madgwick_init)[0]
+        # the tuner's loss (masked sum of the 6D sample loss, reduced per recording) over a
+        # 6D Madgwick scan; the filter's driver serves FilterParams only
+        p = MadgwickParams.from_raw({"beta": raw})
+        q = jax.lax.scan(lambda st, xi: madgwick_step(p, st, xi, None, False), madgwick_init(p), x)[1].q
+        m = data.mask[0]
+        ell = jnp.sum(jnp.where(m, sample_loss(spec, q, data.q_ref[0]), 0.0))
+        return reduce_losses(spec, ell[None], jnp.sum(m).astype(ell.dtype)[None])[0]
 
     vg = jax.jit(jax.value_and_grad(loss))
     batch = jax.jit(jax.vmap(loss))

@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 
 from acs_jax.filter.alignment import align_quat
-from acs_jax.params import ParamSet, Spec
+from acs_jax.params import ParamSet, ParamValue, Spec
 from acs_jax.rotation import quat_mul, quat_normalize, quat_rotate, quat_rotate_inv, safe_norm
 
 __all__ = ["MadgwickParams", "MadgwickState", "MadgwickOutput", "madgwick_init", "madgwick_step", "madgwick_run"]
@@ -34,6 +34,8 @@ class MadgwickParams(ParamSet):
 
     SPECS = (Spec("beta", "rad/s", 0.1, "gradient-step gain: higher trusts accelerometer/magnetometer more, lower the gyro"),)
     SECTION = "madgwick"
+
+    beta: ParamValue
 
 
 class MadgwickState(eqx.Module):
@@ -80,7 +82,7 @@ def madgwick_step(params: MadgwickParams, state: MadgwickState, sample, calib=No
     # the gradient w.r.t. the normalised q (tangent part)
     g = g - jnp.sum(g * q) * q
     g = g / jnp.maximum(safe_norm(g), 1e-12)
-    q_new = quat_normalize(q + (q_dot - params.beta * g) * dt)
+    q_new = quat_normalize(q + (q_dot - params.value("beta") * g) * dt)
     q_first = align_quat(sample.acc, sample.mag if use_mag else None)
     q_new = jnp.where(state.started, q_new, q_first)
     q_new = jnp.where(sample.valid, q_new, q)
