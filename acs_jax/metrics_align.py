@@ -26,8 +26,8 @@ favoured; the reference is never touched):
      4×4 chordal mean instead (a tilted reference base).
 
    Each half-step cannot increase the cost; 50 rounds (or a change below 1e-12) converge.
-2. The BROAD metric (:func:`acs_jax.metrics.broad_rmse`: total, heading, inclination
-   RMSE in degrees over the mask) of the aligned estimate ``E ⊗ q_est ⊗ S⁻¹``.
+2. The BROAD metric (:func:`acs_jax.metrics.broad_rmse`, here as :func:`broad_rmse_np`: total,
+   heading, inclination RMSE in degrees over the mask) of the aligned estimate ``E ⊗ q_est ⊗ S⁻¹``.
 
 For 6D runs the same fit is made (the heading offset then also absorbs the arbitrary
 start-up heading), and only the inclination is meaningful: heading is not judged.
@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["fit_alignment", "apply_alignment", "aligned_rmse"]
+__all__ = ["fit_alignment", "apply_alignment", "aligned_rmse", "broad_rmse_np"]
 
 
 def _qmul(p, q):
@@ -123,14 +123,27 @@ def _angle_deg(q) -> float:
     return float(np.degrees(2.0 * np.arctan2(np.linalg.norm(q[1:]), abs(q[0]))))
 
 
+def broad_rmse_np(q_est, q_ref, mask=None) -> dict[str, float]:
+    """:func:`acs_jax.metrics.broad_rmse` in NumPy float64 (same formulas: ``e = q_est ⊗ q_ref⁻¹``,
+    total ``2 atan2(‖e_xyz‖, |e_w|)``, heading ``2 atan2(|e_z|, |e_w|)``, inclination
+    ``2 atan2(√(e_x²+e_y²), √(e_w²+e_z²))``; RMSE in degrees over the mask and the finite
+    reference samples). No JAX op is compiled per recording length, so scoring many
+    recordings of different lengths stays cheap."""
+    q_est, q_ref, ok = _valid(q_est, q_ref, mask)
+    e = _qmul(q_est[ok], _conj(q_ref[ok]))
+    w, x, y, z = np.abs(e[:, 0]), e[:, 1], e[:, 2], e[:, 3]
+    ang = {"total": 2 * np.arctan2(np.sqrt(x * x + y * y + z * z), w), "heading": 2 * np.arctan2(np.abs(z), w),
+           "inclination": 2 * np.arctan2(np.sqrt(x * x + y * y), np.sqrt(w * w + z * z))}
+    n = max(int(ok.sum()), 1)
+    return {k: float(np.degrees(np.sqrt(np.sum(v * v) / n))) for k, v in ang.items()}
+
+
 def aligned_rmse(q_est, q_ref, mask=None, earth: str = "heading") -> dict[str, float]:
     """BROAD metric after the alignment: ``{"total", "heading", "inclination"}`` RMSE (deg),
     plus ``"body_misalignment_deg"`` and ``"heading_offset_deg"`` (the fitted rotations' angles)."""
-    from acs_jax.metrics import broad_rmse
-
     E, S = fit_alignment(q_est, q_ref, mask, earth=earth)
     qa = apply_alignment(q_est, E, S)
-    out = broad_rmse(qa, np.asarray(q_ref, np.float64), mask)
+    out = broad_rmse_np(qa, q_ref, mask)
     out["body_misalignment_deg"] = _angle_deg(S)
     out["heading_offset_deg"] = float(np.degrees(2.0 * np.arctan2(E[3], E[0]))) if earth == "heading" else _angle_deg(E)
     return out

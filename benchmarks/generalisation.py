@@ -89,10 +89,33 @@ class Ours:
         self.files = (str(path9.relative_to(ROOT)), str((path6 if path6 is not None and path6.exists() else path9).relative_to(ROOT)))
 
     def __call__(self, rec, use_mag):
-        from acs_jax.filter import Quaternions, run, to_inputs
+        from acs_jax.filter import Quaternions, run
 
         p, c = (self.p9, self.c9) if use_mag else (self.p6, self.c6)
-        return np.asarray(run(p, c, to_inputs(rec), reducer=Quaternions(), chunk=CHUNK), np.float64)
+        if hasattr(c, "for_rate"):
+            c = c.for_rate(rec.sample_rate)  # a schedule set in Hz, resolved for this recording
+        n_pad = -(-rec.n // CHUNK) * CHUNK
+        q = run(p, c, np_inputs(rec, n_pad), reducer=Quaternions(), chunk=CHUNK)
+        return np.asarray(q, np.float64)[: rec.n]
+
+
+def np_inputs(rec, length: int):
+    """:class:`acs_jax.filter.Inputs` with NumPy float32 leaves, padded with invalid samples to
+    ``length``: the filter's chunks are then slices of host arrays, and no small JAX op is
+    compiled anew for every recording length (as with ``to_inputs``' device arrays)."""
+    from acs_jax.filter import Inputs
+
+    n, pad = rec.n, length - rec.n
+
+    def p(a, fill=0.0):
+        a = np.asarray(a, np.float32)
+        return np.concatenate([a, np.full((pad,) + a.shape[1:], fill, np.float32)]) if pad else a
+
+    dt = rec.dt
+    mag = rec.mag if rec.mag is not None else np.zeros((n, 3))
+    temp = rec.temp if rec.temp is not None else np.full(n, 25.0)
+    return Inputs(gyr=p(rec.gyr), acc=p(rec.acc), mag=p(mag), temp=p(temp, 25.0), dt=p(dt, float(dt[-1])),
+                  valid=np.concatenate([np.ones(n, bool), np.zeros(pad, bool)]))
 
 
 def vqf_online(rec, use_mag):
@@ -140,11 +163,10 @@ def _bucket(n: int) -> int:
 
 
 def madgwick(rec, use_mag, beta=0.12):
-    from acs_jax.filter import to_inputs
     from acs_jax.tune.madgwick import MadgwickParams, madgwick_run
 
     p = MadgwickParams.from_values({"beta": beta}) if hasattr(MadgwickParams, "from_values") else MadgwickParams.default().replace(beta=beta)
-    q = madgwick_run(p, to_inputs(rec, length=_bucket(rec.n)), use_mag=use_mag)  # padded: one compile per bucket
+    q = madgwick_run(p, np_inputs(rec, _bucket(rec.n)), use_mag=use_mag)  # padded: one compile per bucket
     return np.asarray(q, np.float64)[: rec.n]
 
 
@@ -317,15 +339,14 @@ def sim_trials(quick: bool, seeds: int, seconds: float = 60.0):
 
 # ============================================================================ scoring
 def score(q, rec, use_mag, align: bool):
-    from acs_jax.metrics import broad_rmse
-    from acs_jax.metrics_align import aligned_rmse
+    from acs_jax.metrics_align import aligned_rmse, broad_rmse_np
 
     q = np.asarray(q, np.float64)
     if not np.all(np.isfinite(q)):
         return {"total": float("nan"), "heading": float("nan"), "inclination": float("nan")}
     if align:
         return aligned_rmse(q, rec.quat_ref, rec.eval_mask)
-    return broad_rmse(q, rec.quat_ref, rec.eval_mask)
+    return broad_rmse_np(q, rec.quat_ref, rec.eval_mask)
 
 
 def evaluate(trials, methods, align: bool, per_trial: dict, timings: dict, tag: str):

@@ -92,3 +92,19 @@ def test_full_earth_rotation_option():
     q_est = _qmul(_conj(E0)[None], q_ref)
     assert aligned_rmse(q_est, q_ref)["inclination"] > 1.0
     assert aligned_rmse(q_est, q_ref, earth="full")["total"] < 0.05
+
+
+def test_numpy_metric_equals_the_jax_metric():
+    rng = np.random.default_rng(5)
+    q_ref = _random_walk(n=800, seed=5)
+    noise = np.stack([_axis_angle(rng.normal(size=3), abs(rng.normal(0, 4))) for _ in range(800)])
+    q_est = _qmul(noise, q_ref) * rng.choice([-1, 1], (800, 1))  # sign flips must not matter
+    q_ref2 = q_ref.copy()
+    q_ref2[10:20] = np.nan
+    mask = rng.random(800) > 0.2
+    from acs_jax.metrics_align import broad_rmse_np
+
+    a = broad_rmse_np(q_est, q_ref2, mask)
+    b = broad_rmse(q_est.astype(np.float32), q_ref2.astype(np.float32), mask)
+    for k in ("total", "heading", "inclination"):
+        assert a[k] == pytest.approx(b[k], rel=1e-4)
