@@ -281,15 +281,15 @@ def start_c_build(src: FilterSource, use_mag: bool) -> None:
     args = ["" if x is None else os.fspath(x) for x in (src.params_spec, src.calib_spec)]
     _pending[key] = subprocess.Popen(
         [sys.executable, "-c", "import sys; from acs_jax.api import _build_child; sys.exit(_build_child(sys.argv[1:]))",
-         *args, "1" if use_mag else "0"], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+         *args, "1" if use_mag else "0", key], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL, env=env)
 
 
 def _build_child(argv) -> int:
     """Helper process of :func:`start_c_build`: export, compile, write the index entry."""
-    params, calib, use_mag = argv[0] or None, argv[1] or None, argv[2] == "1"
-    try:
-        _c_filter_cold(FilterSource(params, None, calib), use_mag)
+    params, calib, use_mag, key = argv[0] or None, argv[1] or None, argv[2] == "1", argv[3]
+    try:  # indexed under the parent's key (the sources may change while it runs: developers)
+        _c_filter_cold(FilterSource(params, None, calib), use_mag, key)
     except Exception:  # noqa: BLE001 - the parent repeats the build in-process and reports the error
         return 1
     return 0
@@ -312,14 +312,14 @@ def _c_filter(src: FilterSource, use_mag: bool):
     return _c_filter_cold(src, use_mag)
 
 
-def _c_filter_cold(src: FilterSource, use_mag: bool):
+def _c_filter_cold(src: FilterSource, use_mag: bool, key: str | None = None):
     """Export the header (JAX), build the library (:func:`acs_jax.export.host.host_filter`),
     index it by :meth:`FilterSource.c_key`; returns the host binding's :class:`CFilter`."""
     import inspect
 
     from acs_jax.export.host import host_filter
 
-    key = src.c_key(use_mag)
+    key = src.c_key(use_mag) if key is None else key
     params, cfg, calib = src.load()
     cfg = cfg.replace(use_mag=bool(cfg.use_mag and use_mag))
     kw = {"config": cfg} if "config" in inspect.signature(host_filter).parameters else {"use_mag": cfg.use_mag}

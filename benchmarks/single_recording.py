@@ -147,6 +147,37 @@ print(json.dumps({"imports_s": t1 - t0, "load_s": t2 - t1, "filter_s": t3 - t2, 
     return d
 
 
+def markdown(res: dict) -> str:
+    """The tables of benchmarks/RESULTS.md from the results."""
+    e, ev, ss = res["estimate"], res["evaluate"], res["steady_state"]
+    na, nb = res["inputs"]["a"]["samples"], res["inputs"]["b"]["samples"]
+    lines = ["| run | backend | cache | wall [s] | peak RSS [MB] |", "|---|---|---|---:|---:|"]
+    for case, label in (("a", f"`estimate`, (a) one BROAD trial ({na / 1e3:.0f} k samples)"),
+                        ("b", f"`estimate`, (b) 1 h at 286 Hz ({nb / 1e6:.2f} M samples)")):
+        for b in ("c", "jax"):
+            for t in ("cold", "warm"):
+                r = e.get(f"{b}_{case}_{t}")
+                if r:
+                    lines.append(f"| {label} | {b} | {t} | {r['wall_s']:.2f} | {r['peak_rss_mb']:.0f} |")
+    for b in ("c", "jax"):
+        for t in ("cold", "warm"):
+            r = ev.get(f"{b}_{t}")
+            if r:
+                lines.append(f"| `evaluate`, 21 BROAD trials | {b} | {t} | {r['wall_s']:.2f} | {r['peak_rss_mb']:.0f} |")
+    lines += ["", "| filter alone (no I/O), steady state | (a) samples/s | (b) samples/s |", "|---|---:|---:|"]
+    for k, label in (("c", "acs_jax C (host binding)"), ("jax", "acs_jax JAX (`filter.run`, 8192-sample chunks)"),
+                     ("vqf_online", "VQF online (`VQF.updateBatch`)"), ("vqf_offline", "VQF offline (`offlineVQF`)")):
+        a, b = ss.get(f"{k}_a"), ss.get(f"{k}_b")
+        fa = f"{a['samples_per_s']:.3g}" if a else "–"
+        fb = f"{b['samples_per_s']:.3g}" if b else "–"
+        lines.append(f"| {label} | {fa} | {fb} |")
+    bd = res.get("breakdown_c_b_warm", {})
+    if "csv_s" in bd:
+        lines += ["", f"Warm C run on (b), in-process: imports {bd['imports_s']:.2f} s, loading {bd['load_s']:.2f} s, "
+                      f"filter {bd['filter_s']:.2f} s, CSV {bd['csv_s']:.2f} s (JAX imported: {bd['jax_imported']})."]
+    return "\n".join(lines)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default=str(REPO / "benchmarks" / "results" / "single_recording.json"))
@@ -208,6 +239,8 @@ def main() -> int:
                             "met_warm": (ev.get("c_warm", {}).get("wall_s") or 1e9) <= 10.0},
     }
     results["machine"]["loadavg_end"] = [round(x, 2) for x in os.getloadavg()]
+    results["markdown"] = markdown(results)
+    print(results["markdown"])
     print(json.dumps(results["targets"], indent=1))
     if not args.quick:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)

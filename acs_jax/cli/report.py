@@ -57,7 +57,7 @@ def estimate(rec: Recording, params=None, use_mag: bool = True, backend: str = "
 def _main(args) -> int:
     from tqdm import tqdm
 
-    from acs_jax.api import FilterSource, SourceError
+    from acs_jax.api import FilterSource, SourceError, _index_entry
     from acs_jax.cli.main import CLIError
     from acs_jax.report import load_peers, make_report
 
@@ -68,7 +68,8 @@ def _main(args) -> int:
         raise CLIError(f"--out {args.out}: is a file; the report needs a directory")
     try:
         params = FilterSource(args.params)
-        params.load()  # a bad --params file fails before any recording is read
+        if args.params is not None and _index_entry(params.c_key(not args.no_mag)) is None:
+            params.load()  # a bad --params file fails before any recording is read (an indexed one was read before)
         peers = load_peers(args.peers) if args.peers else None
     except SourceError as e:
         raise CLIError(f"--{e.option} {e.path}: {e.reason}") from None
