@@ -82,7 +82,7 @@ def test_imucal_turns_integrate_to_360(imucal_fit):
 
 
 @needs_data(IMUCAL, SECTIONS)
-def test_cli_ferraris_and_apply(tmp_path):
+def test_cli_ferraris_and_apply(tmp_path, capsys):
     from acs_jax.cli.main import main
     from acs_jax.io.imucal import load_imucal
 
@@ -92,7 +92,10 @@ def test_cli_ferraris_and_apply(tmp_path):
                  "--dtype", "float32", "--out", str(out), "--plot", str(tmp_path / "plots")]) == 0
     assert (tmp_path / "plots" / "gravity_norm.png").exists()
     corr = tmp_path / "corrected.csv"
+    capsys.readouterr()
     assert main(["calibrate", "apply", str(root / IMUCAL), "--calib", str(out), "--out", str(corr)]) == 0
+    err = capsys.readouterr().err           # the matrix check of the file (D8): det, condition, distance to identity
+    assert all(f"{m}: det " in err for m in ("acc_M", "gyr_M", "mag_M")) and "condition number" in err
     assert corr.read_text().splitlines()[0] == "n_samples,gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z"
     rec = load_imucal(corr)
     from acs_jax.io.imucal import load_sections
@@ -102,6 +105,7 @@ def test_cli_ferraris_and_apply(tmp_path):
     np.testing.assert_allclose(norms, 9.81, atol=0.003)
 
 
+@pytest.mark.slow
 @needs_data(IMU_TK, "imu_tk/xsens_gyro.mat")
 def test_imu_tk_multipose_finds_all_38_poses_and_residual_drops_20x():
     """Defaults only (no initial static period named): the window and noise level come from the session."""

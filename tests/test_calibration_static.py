@@ -194,3 +194,30 @@ def test_too_short_poses_are_refused_with_the_reason_and_a_hint():
     with jax.enable_x64(True):
         _, _, rep = multipose(rec, g=G, min_pose_s=0.9, with_gyro=False)
     assert rep["n_poses"] == 12
+
+
+@pytest.mark.slow
+def test_cli_accel_gyro_and_temperature_use_the_adaptive_detector(tmp_path, capsys):
+    from acs_jax.cli.main import main
+    from acs_jax.config import read_toml
+    from acs_jax.io.npz import save_npz
+
+    truth, rec = _sim(8, 12, 100.0, (2.0, 2.5))
+    save_npz(rec, tmp_path / "s.npz")
+    assert main(["calibrate", "accel", str(tmp_path / "s.npz"), "--gravity", str(G), "--out", str(tmp_path / "a.toml"),
+                 "--init", "5"]) == 0
+    err = capsys.readouterr().err
+    assert "static poses: 12 found" in err and "--init is ignored" in err
+    rep = read_toml(tmp_path / "a.toml")["calibration_report"]["poses"]
+    assert rep["n_poses"] == 12 and len(rep["durations_s"]) == 12 and rep["min_pose_s"] == 1.5
+    assert main(["calibrate", "gyro", str(tmp_path / "s.npz"), "--gravity", str(G), "--min-pose-s", "1.8",
+                 "--out", str(tmp_path / "g.toml")]) == 0
+    assert "static poses: 12 found" in capsys.readouterr().err
+    # temperature: six long poses while the unit warms up (20 Hz)
+    rng = np.random.default_rng(9)
+    n_t = session(rng, truth, n_poses=6, rate=20.0, static_s=40.0, move_s=2.0).n
+    rec_t = session(np.random.default_rng(9), truth, n_poses=6, rate=20.0, static_s=40.0, move_s=2.0,
+                    temp=np.linspace(10.0, 40.0, n_t))
+    save_npz(rec_t, tmp_path / "t.npz")
+    assert main(["calibrate", "temperature", str(tmp_path / "t.npz"), "--out", str(tmp_path / "t.toml")]) == 0
+    assert "6 static segment(s)" in capsys.readouterr().err

@@ -227,7 +227,7 @@ def _propagated_cov(M, args, nm, acc_means, acc_calib, acc_cov, acc_sem, gyr_sig
     dtype = M.dtype
     q, Jf, Ja = _input_jacobians(M, w, dt, b0, jnp.asarray(acc_means, dtype), jnp.asarray(acc_calib.acc_M, dtype),
                                  jnp.asarray(acc_calib.acc_b, dtype))
-    Jg = covariance(_gyr_residual, {"M": M}, args)[3][: 3 * nm]                  # (3nm, 9)
+    Jg = covariance(_gyr_residual, {"M": M}, args, jnp.asarray(3 * nm, dtype))[3][: 3 * nm]   # (3nm, 9), as solve's
     Jf, Ja, Jg = (np.asarray(x, np.float64) for x in (Jf, Ja, Jg))
     Sig = Jf @ np.diag(np.asarray(acc_sem, np.float64).ravel() ** 2) @ Jf.T + Ja @ np.asarray(acc_cov, np.float64) @ Ja.T
     # integrated white gyro noise: a rotation error δ moves the residual by [v]ₓ δ (v the rotated direction)

@@ -242,7 +242,12 @@ def _merge(base, result, fields):
 
 def _finish(args, calib, results, report_extra=None, lines=()):
     from acs_jax.calibration import save_calibration
+    from acs_jax.calibration.io import check_matrices
 
+    # the fitted matrices get the checks every loaded file gets (a warning here: the fit is what the session gave)
+    for n in check_matrices(calib, str(args.out), force=True)["notes"]:
+        if n.startswith("forced: "):
+            print(f"warning: {n[len('forced: '):]}; loading {args.out} will need --force-calib", file=sys.stderr)
     rep = list(results)
     if report_extra:
         rep.append(report_extra)
@@ -439,11 +444,19 @@ def _apply(args):
     import jax
     import jax.numpy as jnp
 
-    from acs_jax.calibration import correct_acc, correct_gyr, correct_mag, load_calibration
+    from acs_jax.calibration import correct_acc, correct_gyr, correct_mag
+
+    from acs_jax.calibration.io import MATRICES, read_calibration
 
     rec = load_input(args)
     with jax.enable_x64(True):
-        c = load_calibration(args.calib, jnp.float64)
+        c, check = read_calibration(args.calib, jnp.float64)
+        for name in MATRICES:
+            m = check[name]
+            print(f"{name}: det {m['det']:.6g}, condition number {m['cond']:.4g}, max |M - I| {m['identity_deviation']:.3g}",
+                  file=sys.stderr)
+        for n in check["notes"]:
+            print(f"note: {n}", file=sys.stderr)
         temp = rec.temp if rec.temp is not None else c.temp_ref
         out = rec.replace(acc=np.asarray(correct_acc(c, rec.acc, temp)), gyr=np.asarray(correct_gyr(c, rec.gyr, temp)),
                           mag=None if rec.mag is None else np.asarray(correct_mag(c, rec.mag)))
