@@ -151,6 +151,6 @@ def align_update(p, state, prop, meas, t_new, phase, use_mag: bool):
                               bias=state.att.bias, p_bias=state.att.p_bias),
                  lp=LowPass(gyr=prop.lp_gyr, acc=meas.lp_acc, mag=meas.lp_mag, acc_earth=quat_rotate(q_align, a_mean),
                             acc_earth_rate=jnp.zeros_like(a_mean)),
-                 mag_ref=MagRefs(norm=n_ref, dip=s_ref), since=zeros_interval(zero), gates=Gates(acc=zero, mag=zero),
+                 mag_ref=MagRefs(norm=n_ref, dip=s_ref, cand_norm=n_ref, cand_dip=s_ref, new_t=zero), since=zeros_interval(zero), gates=Gates(acc=zero, mag=zero),
                  align=sums, t=t_new, phase=phase, aligned=true, started=true)
     return jax.tree.map(lambda a, b: jnp.where(done_now, a, b), just, aligning)

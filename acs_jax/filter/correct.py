@@ -138,28 +138,55 @@ class HeadingResult(eqx.Module):
 
 
 def heading_update(p: FilterParams, state: State, rot: Float[Array, "3 3"], mag: Float[Array, "3"], tilt: TiltResult,
-                   cc, p_yaw, skip=None) -> HeadingResult:
-    """Heading Kalman update with norm/dip disturbance gating (module docstring); ``skip``
-    (traced bool or None) sets the gain to 0 and keeps the references (a clipped magnetometer)."""
+                   cc, p_yaw, dt_c, skip=None) -> HeadingResult:
+    """Heading Kalman update with disturbance gating and a new-field time-out (module
+    docstring); ``skip`` (traced bool or None) sets the gain to 0 and keeps the references
+    (a clipped magnetometer)."""
     m_e = tilt_vec(tilt.tx, tilt.ty, mv(rot, mag))
     delta_y = m_e[0] / jnp.sqrt(m_e[0] * m_e[0] + m_e[1] * m_e[1] + 1e-12)
     m_norm = norm3(mag)
     sdip = -m_e[2] / m_norm
-    unset = state.mag_ref.norm <= 0.0  # started from q0: take the first reading as reference
-    n_ref0 = jnp.where(unset, m_norm, state.mag_ref.norm)
-    s_ref0 = jnp.where(unset, sdip, state.mag_ref.dip)
-    r_n = jnp.abs(m_norm / jnp.maximum(n_ref0, 1e-6) - 1.0)
-    r_d = jnp.abs(sdip - s_ref0)
-    g_n = smooth_step(p.mag_norm_sharpness * (r_n - p.mag_norm_threshold))
-    g_d = smooth_step(p.mag_dip_sharpness * (r_d - p.mag_dip_threshold))
-    gate = g_n + g_d
+    refs0 = state.mag_ref
+    unset = refs0.norm <= 0.0  # started from q0: take the first reading as reference
+    n_ref0 = jnp.where(unset, m_norm, refs0.norm)
+    s_ref0 = jnp.where(unset, sdip, refs0.dip)
+    c_unset = refs0.cand_norm <= 0.0
+    c_n0 = jnp.where(c_unset, m_norm, refs0.cand_norm)
+    c_d0 = jnp.where(c_unset, sdip, refs0.cand_dip)
+
+    def field_gates(n_ref, s_ref):
+        r_n = jnp.abs(m_norm / jnp.maximum(n_ref, 1e-6) - 1.0)
+        r_d = jnp.abs(sdip - s_ref)
+        return (smooth_step(p.mag_norm_sharpness * (r_n - p.mag_norm_threshold)),
+                smooth_step(p.mag_dip_sharpness * (r_d - p.mag_dip_threshold)))
+
+    g_n, g_d = field_gates(n_ref0, s_ref0)
+    # heading innovation beyond 3 σ of the heading estimate: a field turned in the horizontal
+    # plane (norm and dip unchanged) disagrees with the gyro-propagated heading
+    g_i = smooth_step(p.mag_innov_sharpness * (jnp.abs(delta_y) - p.mag_innov_threshold - 3.0 * jnp.sqrt(p_yaw)))
+    # new-field time-out: while the field is disturbed but steady (the candidate, a short
+    # low-pass of norm and dip, agrees with the reading) the timer runs; past mag_new_time the
+    # field is accepted (gates released, references set to the candidate)
+    c_n, c_d = field_gates(c_n0, c_d0)
+    steady = 1.0 - jnp.minimum(c_n + c_d, 1.0)
+    disturbed = jnp.minimum(g_n + g_d + g_i, 1.0)
+    new_t = (refs0.new_t + dt_c) * (disturbed * steady)
+    accept = hermite_step(2.0 * jnp.clip(new_t / p.mag_new_time - 1.0, 0.0, 1.0) - 1.0)
+    gate = (g_n + g_d + g_i) * (1.0 - accept)
     r_y = p.mag_noise**2 * cc.inv_dt * (1.0 + p.mag_gate_gain * gate)
     k_y = p_yaw / (p_yaw + r_y)
-    gam = cc.gam * (1.0 - 0.5 * gate)
+    gam = cc.gam * (1.0 - 0.5 * jnp.minimum(gate, 2.0))
+    gc = jnp.clip(dt_c / p.mag_cand_tau, 0.0, 1.0)
     if skip is not None:
         k_y = jnp.where(skip, 0.0, k_y)
         gam = jnp.where(skip, 0.0, gam)
-    refs = MagRefs(norm=n_ref0 + gam * (m_norm - n_ref0), dip=s_ref0 + gam * (sdip - s_ref0))
+        gc = jnp.where(skip, 0.0, gc)
+        accept = jnp.where(skip, 0.0, accept)
+        new_t = jnp.where(skip, refs0.new_t, new_t)
+    n_ref = n_ref0 + gam * (m_norm - n_ref0)
+    s_ref = s_ref0 + gam * (sdip - s_ref0)
+    refs = MagRefs(norm=n_ref + accept * (c_n0 - n_ref), dip=s_ref + accept * (c_d0 - s_ref),
+                   cand_norm=c_n0 + gc * (m_norm - c_n0), cand_dip=c_d0 + gc * (sdip - c_d0), new_t=new_t)
     return HeadingResult(tz=k_y * delta_y, p_yaw=(1.0 - k_y) * p_yaw, refs=refs, gate=gate)
 
 
@@ -192,7 +219,7 @@ def correct(p: FilterParams, state: State, prop: Propagated, m: Measured, use_ma
     restart = (prop.since.gyr_clip > 0) if gyr_clip_known else None
     tilt = tilt_update(p, state, rot, m.acc, cc, state.att.p_tilt + gq, skip_t, restart)
     if use_mag:
-        head = heading_update(p, state, rot, m.mag, tilt, cc, state.att.p_yaw + gq, mag_clip)
+        head = heading_update(p, state, rot, m.mag, tilt, cc, state.att.p_yaw + gq, dt_c, mag_clip)
         tz, p_yaw, refs, mag_gate = head.tz, head.p_yaw, head.refs, head.gate
     else:
         tz = jnp.zeros_like(tilt.tx)

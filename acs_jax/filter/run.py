@@ -24,7 +24,7 @@ from acs_jax.filter.params import FilterParams
 from acs_jax.filter.scan import Outputs, scan
 from acs_jax.filter.state import Output, State, init
 
-__all__ = ["run", "run_batch", "scan_filter", "DEFAULT_CHUNK"]
+__all__ = ["run", "run_batch", "scan_filter", "resolve_schedule", "DEFAULT_CHUNK"]
 
 DEFAULT_CHUNK = 8192  # samples per compiled chunk
 
@@ -59,6 +59,7 @@ def run(params: FilterParams, config: FilterConfig, inputs: Inputs, calib: Calib
     or use :class:`~acs_jax.filter.scan.Reference` with NaN / False fill, done here).
     """
     T = inputs.length
+    config = resolve_schedule(config, inputs)
     s = init(params, q0) if state is None else state
     result = None
     for start in range(0, max(T, 1), chunk):
@@ -87,5 +88,17 @@ def _batch(params, config, inputs, aux, calib, reducer):
 
 def run_batch(params: FilterParams, config: FilterConfig, inputs: Inputs, calib: Calibration | None = None,
               reducer=Outputs(), aux=None):
-    """Filter a padded batch (``inputs`` fields have a leading recording axis, then time)."""
-    return _batch(params, config, inputs, aux, calib, reducer)
+    """Filter a padded batch (``inputs`` fields have a leading recording axis, then time).
+    A schedule set in Hz is resolved from the batch's median time step (one rate per batch:
+    group recordings by rate, :func:`resolve_schedule` per recording, for mixed rates)."""
+    return _batch(params, resolve_schedule(config, inputs), inputs, aux, calib, reducer)
+
+
+def resolve_schedule(config: FilterConfig, inputs: Inputs) -> FilterConfig:
+    """``config`` with ``correct_every`` derived from the valid samples' median time step
+    when the schedule is set in Hz (:meth:`FilterConfig.for_dt`); host code, concrete inputs."""
+    if config.resolved:
+        return config
+    dt = np.asarray(inputs.dt)
+    valid = np.asarray(inputs.valid)
+    return config.for_dt(dt[valid] if valid.any() else dt)

@@ -54,6 +54,9 @@ class LowPass(eqx.Module):
 class MagRefs(eqx.Module):
     norm: Float[Array, ""]  # reference field norm, µT (0: not yet set)
     dip: Float[Array, ""]  # reference sin(dip)
+    cand_norm: Float[Array, ""]  # candidate (recent) field norm, µT (0: not yet set)
+    cand_dip: Float[Array, ""]  # candidate sin(dip)
+    new_t: Float[Array, ""]  # time the field has been disturbed and steady, s
 
 
 class Interval(eqx.Module):
@@ -124,7 +127,7 @@ def init(params: FilterParams, q0: Float[Array, "4"] | None = None) -> State:
     return State(
         att=Attitude(q=q, p_tilt=p.init_tilt_std**2, p_yaw=p.init_yaw_std**2, bias=z3, p_bias=p.init_bias_std**2),
         lp=LowPass(gyr=z3, acc=z3, mag=z3, acc_earth=jnp.asarray([0.0, 0.0, 1.0], dt_) * p.gravity, acc_earth_rate=z3),
-        mag_ref=MagRefs(norm=z, dip=z),
+        mag_ref=MagRefs(norm=z, dip=z, cand_norm=z, cand_dip=z, new_t=z),
         since=zeros_interval(z),
         gates=Gates(acc=z, mag=z),
         align=AlignSums(acc=z3, mag=z3, n=z),
@@ -140,7 +143,8 @@ _FLAT = {
     "q": ("att", "q"), "p_tilt": ("att", "p_tilt"), "p_yaw": ("att", "p_yaw"), "bias": ("att", "bias"),
     "p_bias": ("att", "p_bias"), "lp_gyr": ("lp", "gyr"), "lp_acc": ("lp", "acc"), "lp_mag": ("lp", "mag"),
     "acc_earth": ("lp", "acc_earth"), "acc_earth_rate": ("lp", "acc_earth_rate"),
-    "mag_norm_ref": ("mag_ref", "norm"), "mag_dip_ref": ("mag_ref", "dip"), "t": ("t",),
+    "mag_norm_ref": ("mag_ref", "norm"), "mag_dip_ref": ("mag_ref", "dip"), "mag_cand_norm": ("mag_ref", "cand_norm"),
+    "mag_cand_dip": ("mag_ref", "cand_dip"), "mag_new_t": ("mag_ref", "new_t"), "t": ("t",),
     "align_acc": ("align", "acc"), "align_mag": ("align", "mag"), "align_n": ("align", "n"),
     "n_since": ("since", "n"), "dt_since": ("since", "dt"), "phi": ("since", "phi"), "acc_sum": ("since", "acc_sum"),
     "acc_x": ("since", "acc_x"), "rest_acc": ("since", "rest_acc"), "acc_clip": ("since", "acc_clip"),
