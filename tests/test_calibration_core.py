@@ -199,3 +199,19 @@ def test_calibration_does_not_import_the_simulator():
     code = "import sys, acs_jax.calibration, acs_jax.calibration.io; print(any(m.startswith('acs_jax.sim') for m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
     assert out == "False"
+
+
+@pytest.mark.slow
+def test_estimate_with_a_valid_calib_prints_no_warning(tmp_path, capsys, recwarn):
+    """D17 end to end: `acs-jax estimate --calib valid.toml` (x64 off, as every CLI run) warns nothing."""
+    import warnings
+
+    from acs_jax.cli.main import main
+    from conftest import FIXTURES
+
+    warnings.simplefilter("always")
+    p = _write_calib(tmp_path / "valid.toml", acc_M=np.eye(3) * 1.01, gyr_b=[0.01, 0.0, -0.01])
+    assert main(["estimate", str(FIXTURES / "broad_02_excerpt.csv"), "--calib", str(p), "--backend", "jax",
+                 "--out", str(tmp_path / "o.csv")]) == 0
+    err = capsys.readouterr().err
+    assert "Warning" not in err and [str(w.message) for w in recwarn.list] == []
