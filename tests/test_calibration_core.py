@@ -196,9 +196,11 @@ def test_calibration_does_not_import_the_simulator():
     import subprocess
     import sys
 
-    code = "import sys, acs_jax.calibration, acs_jax.calibration.io; print(any(m.startswith('acs_jax.sim') for m in sys.modules))"
+    code = ("import sys, acs_jax.calibration, acs_jax.calibration.io; "
+            "print(sorted(m for m in sys.modules if m.startswith(('acs_jax.sim', 'acs_jax.filter', 'acs_jax.io', "
+            "'acs_jax.cli', 'acs_jax.batch', 'acs_jax.tune'))))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
-    assert out == "False"
+    assert out == "[]"
 
 
 @pytest.mark.slow
