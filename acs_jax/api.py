@@ -191,10 +191,38 @@ class FilterSource:
             self._loaded = (params, cfg, calib)
         return self._loaded
 
-    def c_key(self, use_mag: bool) -> str | None:
+    def schedule_samples(self, dt_med: float | None):
+        """``(needs the rate, correct_every)`` when the schedule is set in Hz
+        (``[config] correction_hz`` without ``correct_every``): resolved as
+        :meth:`FilterConfig.for_rate` does, from the file's text (no JAX); else ``(False, None)``."""
+        cfg = self.config_spec
+        if cfg is not None:
+            if getattr(cfg, "correct_every", 1) is not None:
+                return False, None
+            return True, (None if dt_med is None else cfg.for_rate(1.0 / dt_med).correct_every)
+        if not self._is_path(self.params_spec):
+            return False, None
+        import tomllib
+
+        try:
+            table = tomllib.loads(Path(self.params_spec).read_text()).get("config", {})
+        except (OSError, ValueError):
+            return False, None  # the loader reports it
+        hz = table.get("correction_hz") if isinstance(table, dict) else None
+        if hz is None or table.get("correct_every") is not None:
+            return False, None
+        if dt_med is None:
+            return True, None
+        return True, max(1, int(round((1.0 / dt_med) / float(hz))))
+
+    def c_key(self, use_mag: bool, dt_med: float | None = None) -> str | None:
         """Index key of the C library for these sources (None when it cannot be known
-        without loading, i.e. in-memory parameter objects: then the cold path runs)."""
+        yet: a schedule in Hz before the recording's rate is known)."""
+        needs, n = self.schedule_samples(dt_med)
+        if needs and n is None:
+            return None
         h = hashlib.sha256(_code_fingerprint())
+        h.update(b"schedule\0" + str(n).encode())
         for name, spec in (("params", self.params_spec), ("calib", self.calib_spec)):
             h.update(name.encode() + b"\0")
             if spec is None:
@@ -266,13 +294,20 @@ def _files_only(src: FilterSource) -> bool:
                                            for x in (src.params_spec, src.calib_spec))
 
 
-def start_c_build(src: FilterSource, use_mag: bool) -> None:
+def _median_dt(dt) -> float | None:
+    """The median positive time step (as :meth:`FilterConfig.for_dt` takes it)."""
+    d = np.asarray(dt, np.float64)
+    d = d[np.isfinite(d) & (d > 0)]
+    return float(np.median(d)) if d.size else None
+
+
+def start_c_build(src: FilterSource, use_mag: bool, dt_med: float | None = None) -> None:
     """Start exporting and compiling the C filter for ``src`` in a helper process (JAX is
     imported there, not here) unless the index has it; :func:`_c_filter` waits for it. The
     command line starts it before reading the recording, so both run at once."""
     if not have_compiler() or not _files_only(src):
         return
-    key = src.c_key(use_mag)
+    key = src.c_key(use_mag, dt_med)
     if key is None or key in _pending or _index_entry(key) is not None:
         return
     import subprocess
@@ -281,47 +316,57 @@ def start_c_build(src: FilterSource, use_mag: bool) -> None:
     args = ["" if x is None else os.fspath(x) for x in (src.params_spec, src.calib_spec)]
     _pending[key] = subprocess.Popen(
         [sys.executable, "-c", "import sys; from acs_jax.api import _build_child; sys.exit(_build_child(sys.argv[1:]))",
-         *args, "1" if use_mag else "0", key], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+         *args, "1" if use_mag else "0", key, "" if dt_med is None else repr(dt_med)], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL, env=env)
 
 
 def _build_child(argv) -> int:
     """Helper process of :func:`start_c_build`: export, compile, write the index entry."""
     params, calib, use_mag, key = argv[0] or None, argv[1] or None, argv[2] == "1", argv[3]
+    dt_med = float(argv[4]) if argv[4] else None
     try:  # indexed under the parent's key (the sources may change while it runs: developers)
-        _c_filter_cold(FilterSource(params, None, calib), use_mag, key)
+        _c_filter_cold(FilterSource(params, None, calib), use_mag, key, dt_med)
     except Exception:  # noqa: BLE001 - the parent repeats the build in-process and reports the error
         return 1
     return 0
 
 
-def _c_filter(src: FilterSource, use_mag: bool):
+def _c_filter(src: FilterSource, use_mag: bool, dt_med: float | None = None):
     """``(runner with .run(g, a, m, temp, dt) -> (q, rpy), effective use_mag)``: the indexed
     library if there is one; else built in a helper process (files and defaults) or here."""
-    key = src.c_key(use_mag)
+    key = src.c_key(use_mag, dt_med)
     entry = _index_entry(key)
     if entry is None and key is not None and _files_only(src) and have_compiler():
         if key not in _pending:
-            start_c_build(src, use_mag)
+            start_c_build(src, use_mag, dt_med)
         proc = _pending.pop(key, None)
         if proc is not None:
             proc.wait()
             entry = _index_entry(key)
     if entry is not None:
         return _CLib(entry["lib"]), bool(entry["use_mag"])
-    return _c_filter_cold(src, use_mag)
+    return _c_filter_cold(src, use_mag, None, dt_med)
 
 
-def _c_filter_cold(src: FilterSource, use_mag: bool, key: str | None = None):
+def _resolve(cfg, dt_med):
+    """The config with a schedule set in Hz resolved for the recording's median step."""
+    if getattr(cfg, "correct_every", 1) is None:
+        if dt_med is None:
+            raise ValueError("the schedule is set in Hz (correction_hz) and the recording has no positive time step")
+        cfg = cfg.for_dt(np.array([dt_med]))
+    return cfg
+
+
+def _c_filter_cold(src: FilterSource, use_mag: bool, key: str | None = None, dt_med: float | None = None):
     """Export the header (JAX), build the library (:func:`acs_jax.export.host.host_filter`),
     index it by :meth:`FilterSource.c_key`; returns the host binding's :class:`CFilter`."""
     import inspect
 
     from acs_jax.export.host import host_filter
 
-    key = src.c_key(use_mag) if key is None else key
+    key = src.c_key(use_mag, dt_med) if key is None else key
     params, cfg, calib = src.load()
-    cfg = cfg.replace(use_mag=bool(cfg.use_mag and use_mag))
+    cfg = _resolve(cfg, dt_med).replace(use_mag=bool(cfg.use_mag and use_mag))
     kw = {"config": cfg} if "config" in inspect.signature(host_filter).parameters else {"use_mag": cfg.use_mag}
     f = host_filter(params, calib, **kw)
     if key is not None:
@@ -349,7 +394,7 @@ def _f32(a, s, e):
 
 
 def _run_c(src, gyr, acc, mag, temp, dt, use_mag):
-    runner, used = _c_filter(src, use_mag)
+    runner, used = _c_filter(src, use_mag, _median_dt(dt))
     n = gyr.shape[0]
     q = np.empty((n, 4), np.float32)
     for s, e in _blocks_f32(n, C_BLOCK):
@@ -365,7 +410,7 @@ def _run_jax(src, gyr, acc, mag, temp, dt, use_mag, chunk: int = JAX_CHUNK):
     from acs_jax.filter import Inputs, Quaternions, run
 
     params, cfg, calib = src.load()
-    cfg = cfg.replace(use_mag=bool(cfg.use_mag and use_mag))
+    cfg = _resolve(cfg, _median_dt(dt)).replace(use_mag=bool(cfg.use_mag and use_mag))
     dtype = np.float32 if cfg.dtype == "float32" else np.float64
     n = gyr.shape[0]
     q = np.empty((n, 4), np.float32 if dtype == np.float32 else np.float64)

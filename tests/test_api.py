@@ -160,3 +160,23 @@ def test_import_stays_light():
     p = subprocess.run([sys.executable, "-c", "import sys, acs_jax; acs_jax.estimate; print('jax' in sys.modules)"],
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 0 and p.stdout.strip() == "False", p.stderr
+
+
+def test_schedule_in_hz_resolved_for_the_rate(rec, tmp_path):
+    """``[config] correction_hz`` (no correct_every) is resolved from the recording's median
+    step, as FilterConfig.for_dt does: at 286 Hz, 143 Hz means every 2nd sample, on both
+    backends; the C index key then depends on the rate (none before it is known)."""
+    from acs_jax.api import FilterSource
+
+    hz, n2 = tmp_path / "hz.toml", tmp_path / "n2.toml"
+    hz.write_text("[filter]\n\n[config]\ncorrection_hz = 143.0\n")
+    n2.write_text("[filter]\n\n[config]\ncorrect_every = 2\n")
+    src = FilterSource(str(hz))
+    assert src.schedule_samples(None) == (True, None) and src.c_key(True) is None
+    assert src.schedule_samples(1 / 286.0) == (True, 2) and src.schedule_samples(1 / 100.0) == (True, 1)
+    assert src.c_key(True, 1 / 286.0) != src.c_key(True, 1 / 572.0)
+    backends = ["jax"] + (["c"] if shutil.which("gcc") else [])
+    for b in backends:
+        a = acs_jax.estimate(rec.gyr, rec.acc, rec.mag, t=rec.t, params=str(hz), backend=b).quat
+        c = acs_jax.estimate(rec.gyr, rec.acc, rec.mag, t=rec.t, params=str(n2), backend=b).quat
+        np.testing.assert_array_equal(a, c)
