@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from acs_jax.cli.main import main
-from acs_jax.config import load_filter_params, read_toml
+from acs_jax.config import load_filter, load_filter_params, read_toml
+from acs_jax.filter.config import FilterConfig
 from acs_jax.io.npz import save_npz
 from acs_jax.tune import runner
 from acs_jax.tune.config import load_tune_config
@@ -60,6 +61,8 @@ def test_tune_cli_improves_and_resume_matches(cfg_path, tmp_path):
     assert meta["steps_done"] == 6 and meta["mode"] == "6D"
     p = load_filter_params(out_a)
     assert abs(p.values()["acc_noise"] - 0.2) > 1e-3  # moved from its start value
+    # the structure it was tuned for: default.toml's [config], 6-axis from [tune] use_mag = false
+    assert load_filter(out_a)[1] == FilterConfig(correct_every=12, use_mag=False)
     import json
 
     hist = json.loads((tmp_path / "a.json").read_text())["history"]
@@ -73,8 +76,8 @@ def test_tune_cli_improves_and_resume_matches(cfg_path, tmp_path):
     out_b = tmp_path / "b.toml"
     rc = main(["tune", "--config", str(cfg_path), "--out", str(out_b), "--resume", str(tmp_path / "b.npz"), "--quiet"])
     assert rc == 0
-    a, b = read_toml(out_a)["filter"], read_toml(out_b)["filter"]
-    assert a == b
+    a, b = read_toml(out_a), read_toml(out_b)
+    assert a["filter"] == b["filter"] and a["config"] == b["config"]
     assert read_toml(out_b)["tuning"]["steps_done"] == 6
 
 
