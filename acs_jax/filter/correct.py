@@ -38,7 +38,8 @@ and the references follow undisturbed readings with time constant ``mag_ref_tau`
 **Gyro bias** (:func:`bias_update`): at rest (weight ``w`` from ‖ω − b‖ and ``d``, each through
 a cubic step exactly 0 beyond 1.1× its threshold) a scalar Kalman update towards the
 measured rate, gain ``w p_b / (p_b + σ_r²/Δ)``; in motion an integral term
-``b ← b − k_b Rᵀ θ``.
+``b ← b − k_b Rᵀ θ_b`` with ``θ_b = (θ_t,x, θ_t,y, (1 − min(gate_ψ, 1)) θ_ψ)``: the heading
+correction feeds the bias only as far as the field is trusted.
 """
 
 from __future__ import annotations
@@ -226,7 +227,10 @@ def correct(p: FilterParams, state: State, prop: Propagated, m: Measured, use_ma
         p_yaw, refs, mag_gate = state.att.p_yaw + gq, state.mag_ref, jnp.zeros_like(tilt.tx)
     theta = jnp.stack([tilt.tx, tilt.ty, tz])
     q_c = quat_normalize(quat_mul(quat_exp_small(theta), q_p))
-    bias, p_bias = bias_update(p, state, prop.gyr, rest, rot, theta, cc, state.att.p_bias + p.bias_noise**2 * dt_c)
+    # the bias feedback takes the heading correction only as far as the field is trusted: a
+    # disturbed compass would otherwise wind its error into the gyro bias (and so the tilt)
+    theta_b = jnp.stack([tilt.tx, tilt.ty, tz * (1.0 - jnp.minimum(mag_gate, 1.0))]) if use_mag else theta
+    bias, p_bias = bias_update(p, state, prop.gyr, rest, rot, theta_b, cc, state.att.p_bias + p.bias_noise**2 * dt_c)
     dtype = dt_c.dtype
     att = Attitude(q=q_c, p_tilt=tilt.p_tilt, p_yaw=p_yaw, bias=bias, p_bias=p_bias)
     lp = LowPass(gyr=prop.lp_gyr, acc=m.lp_acc, mag=m.lp_mag, acc_earth=tilt.acc_earth, acc_earth_rate=tilt.acc_earth_rate)
