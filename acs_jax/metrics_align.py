@@ -25,7 +25,11 @@ favoured; the reference is never touched):
      ``e_k`` cannot be matched by a rotation about z); with ``earth="full"`` it is the full
      4×4 chordal mean instead (a tilted reference base).
 
-   Each half-step cannot increase the cost; 50 rounds (or a change below 1e-12) converge.
+   Each half-step cannot increase the cost, but the alternation has local minima (from
+   ``E = 1`` a large heading offset can be taken up as a body rotation while the body is
+   near level, leaving a tens-of-degrees "inclination" error): it is started from 12 heading
+   offsets 30° apart on a subsample of ≤ ~1000 samples (20 rounds each), and the start of
+   lowest cost is refined on all samples (50 rounds, or a change below 1e-12).
 2. The BROAD metric (:func:`acs_jax.metrics.broad_rmse`, here as :func:`broad_rmse_np`: total,
    heading, inclination RMSE in degrees over the mask) of the aligned estimate ``E ⊗ q_est ⊗ S⁻¹``.
 
@@ -96,11 +100,27 @@ def fit_alignment(q_est, q_ref, mask=None, earth: str = "heading", rounds: int =
     q_est, q_ref, ok = _valid(q_est, q_ref, mask)
     qe = q_est[ok] / np.linalg.norm(q_est[ok], axis=1, keepdims=True)
     qr = q_ref[ok] / np.linalg.norm(q_ref[ok], axis=1, keepdims=True)
-    E = np.array([1.0, 0.0, 0.0, 0.0])
-    S = E.copy()
     if len(qe) == 0:
-        return E, S
-    last = _cost(qe, qr, E, S)
+        return np.array([1.0, 0.0, 0.0, 0.0]), np.array([1.0, 0.0, 0.0, 0.0])
+    # the alternation has local minima (a heading offset taken up as a body rotation while the
+    # body is near level): start from STARTS headings on a subsample, refine the best on all
+    sub = slice(None, None, max(1, len(qe) // 1000))
+    best = None
+    for a in np.arange(STARTS) * (2 * np.pi / STARTS):
+        E0 = np.array([np.cos(a / 2), 0.0, 0.0, np.sin(a / 2)])
+        E, S, c = _alternate(qe[sub], qr[sub], E0, earth, 20, tol)
+        if best is None or c < best[2]:
+            best = (E, S, c)
+    E, S, _ = _alternate(qe, qr, best[0], earth, rounds, tol)
+    return E, S
+
+
+STARTS = 12  # initial heading offsets, 30° apart
+
+
+def _alternate(qe, qr, E, earth, rounds, tol):
+    last = np.inf
+    S = np.array([1.0, 0.0, 0.0, 0.0])
     for _ in range(rounds):
         # S given E: q_ref ⊗ S ≈ E ⊗ q_est  ⇒  S ≈ q_ref⁻¹ ⊗ E ⊗ q_est
         S = _chordal_mean(_qmul(_conj(qr), _qmul(E[None], qe)))
@@ -111,7 +131,7 @@ def fit_alignment(q_est, q_ref, mask=None, earth: str = "heading", rounds: int =
         if last - c < tol:
             break
         last = c
-    return E, S
+    return E, S, c
 
 
 def apply_alignment(q_est, E, S) -> np.ndarray:

@@ -108,3 +108,29 @@ def test_numpy_metric_equals_the_jax_metric():
     b = broad_rmse(q_est.astype(np.float32), q_ref2.astype(np.float32), mask)
     for k in ("total", "heading", "inclination"):
         assert a[k] == pytest.approx(b[k], rel=1e-4)
+
+
+def test_large_heading_offset_mostly_level_motion_is_found():
+    """A heading offset of 150° and a body that is level most of the time (yaw turns), tilting
+    only at the end (as the robot's Sequencia1: yaw, then pitch): from E = 1 alone the
+    alternation ends in a local minimum (the offset taken up as a body rotation, 10° left);
+    the multi-start must find the exact answer."""
+    import acs_jax.metrics_align as M
+
+    n = 3000
+    t = np.linspace(0, 1, n)
+    yaw = np.where(t < 0.8, np.radians(90) * np.sin(2 * np.pi * 3 * t), 0)
+    pitch = np.where(t >= 0.8, np.radians(30) * np.sin(2 * np.pi * 10 * t), 0)
+    z = 0 * t
+    q_ref = _qmul(np.column_stack([np.cos(yaw / 2), z, z, np.sin(yaw / 2)]),
+                  np.column_stack([np.cos(pitch / 2), z, np.sin(pitch / 2), z]))
+    E0 = _axis_angle([0, 0, 1], 150.0)
+    S0 = _axis_angle([0.3, 0.5, 0.2], 5.0)
+    q_est = _qmul(_qmul(_conj(E0)[None], q_ref), S0[None])
+    assert aligned_rmse(q_est, q_ref)["total"] < 0.05
+    one = M.STARTS
+    try:
+        M.STARTS = 1  # the trap is real: a single start from E = 1 does not get there
+        assert aligned_rmse(q_est, q_ref)["total"] > 3.0
+    finally:
+        M.STARTS = one
