@@ -232,7 +232,8 @@ def _start_quat(rec: Recording, avg_s: float = 0.2) -> np.ndarray:
 
     n = max(1, int(round(avg_s / float(np.median(np.diff(rec.t))))))
     sl = slice(1, 1 + n)
-    return np.asarray(align_quat(np.mean(rec.acc[sl], 0), np.mean(rec.mag[sl], 0)), np.float64)
+    return np.asarray(align_quat(np.mean(rec.acc[sl], 0).astype(np.float32), np.mean(rec.mag[sl], 0).astype(np.float32)),
+                      np.float64)
 
 
 def _madgwick(recs: list[Recording], calib) -> list[np.ndarray]:
