@@ -472,8 +472,17 @@ def main(argv=None):
         mach = machine()
     except Exception:
         mach = platform.processor()
+    try:
+        import subprocess
+
+        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", "acs_jax/filter", "configs"], cwd=ROOT,
+                               capture_output=True, text=True).stdout.strip()
+        rev += " (filter/configs modified in the working tree)" if dirty else ""
+    except OSError:
+        rev = "unknown"
     out = {
-        "benchmark": "generalisation",
+        "benchmark": "generalisation", "commit": rev,
         "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "machine": mach, "platform": platform.platform(),
         "command": "python benchmarks/generalisation.py " + " ".join(argv if argv is not None else sys.argv[1:]),
