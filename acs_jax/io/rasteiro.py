@@ -40,6 +40,10 @@ What :func:`load_rasteiro` does, in order:
    squares) or, with ``mag_model="ellipsoid"``, the constrained ellipsoid fit of
    :func:`acs_jax.calibration.magnetometer.ellipsoid_fit` (soft iron too), and the
    corrected field is stored (``extras["mag_hard_iron_uT"]``, ``extras["mag_raw"]``).
+   The sphere is the default: on the eV50p files the ellipsoid leaves a smaller norm residual
+   (0.3 against 3.2 µT) but absorbs the robot's position-dependent distortion into the soft
+   iron and turns the heading worse (VQF online 9D heading 9.0° mean against 4.1°, up to 35°
+   on Sequencia3).
    A file whose readings cover too few directions or that turns through less than one
    full turn in all (the linear moves of ``Sequencia2``: one 90° turn there and back)
    is calibrated on the same unit's ``Sequencia1`` file of the same speed folder, when it
@@ -340,8 +344,8 @@ def _fit_mag(h: np.ndarray, model: str, source: str):
         from acs_jax.calibration.magnetometer import ellipsoid_fit
 
         fit = ellipsoid_fit(h, source=source)
-        M = np.asarray(fit.calib.mag_M, np.float64)
-        b = np.asarray(fit.calib.mag_b, np.float64)
+        M = np.asarray(fit.calibration.mag_M, np.float64)
+        b = np.asarray(fit.calibration.mag_b, np.float64)
         return (lambda x: np.linalg.solve(M, (x - b).T).T), {
             "mag_hard_iron_uT": b.tolist(), "mag_soft_iron": M.tolist(), "mag_fit_rms_uT": float(fit.rms),
             "mag_model": "ellipsoid"}
