@@ -221,3 +221,21 @@ def test_cli_accel_gyro_and_temperature_use_the_adaptive_detector(tmp_path, caps
     save_npz(rec_t, tmp_path / "t.npz")
     assert main(["calibrate", "temperature", str(tmp_path / "t.npz"), "--out", str(tmp_path / "t.toml")]) == 0
     assert "6 static segment(s)" in capsys.readouterr().err
+
+
+def test_a_steady_turn_about_gravity_is_motion_not_a_pose():
+    """A constant-rate turn about the vertical leaves the accelerometer and the gyro *variance* unchanged; the
+    detector must still see the rotation (the window's mean rate against the static bias)."""
+    from acs_jax.recording import Recording
+
+    rate, n = 100.0, 300
+    rng = np.random.default_rng(2)
+    w = np.zeros((3 * n, 3))
+    w[n:2 * n, 2] = 0.35                                       # 20 deg/s about body z (= up) for 3 s
+    acc = np.tile([0.0, 0.0, G], (3 * n, 1)) + 0.013 * rng.standard_normal((3 * n, 3))
+    gyr = w + [0.004, -0.002, 0.003] + 8e-4 * rng.standard_normal((3 * n, 3))
+    rec = Recording(t=np.arange(3 * n) / rate, gyr=gyr, acc=acc, name="turn")
+    for k in (2.0, 4.0, 16.0):
+        det = find_poses(rec.acc, rate, rec.gyr, k=k)
+        assert len(det.intervals) == 2, (k, det.intervals)
+        assert all(b <= n + 5 or a >= 2 * n - 5 for a, b in det.intervals), (k, det.intervals)

@@ -3,8 +3,12 @@
 **Statistic.** Over a centred window of ``W`` seconds, the variance magnitude of a sensor is
 ``ς(t) = ‖(var x, var y, var z)‖`` (Tedaldi, Pretto, Menegatti, ICRA 2014, §IV-A). Each
 sensor's ``ς`` is divided by its *static level* ``ς₀``, and the motion ratio is the larger of
-the accelerometer's and the gyro's: ``r(t) = max(ς_a/ς₀_a, ς_g/ς₀_g)``. A sample is static
-where ``r(t) < k``.
+the accelerometer's and the gyro's: ``r(t) = max(ς_a/ς₀_a, (ς_g + e_g)/ς₀_g)``. A steady
+rotation has no gyro variance, so the gyro term adds ``e_g = max(‖ω̄ − b‖ − RATE_FLOOR, 0)²``,
+the window's mean rate ``ω̄`` away from the static bias ``b`` (median gyro where the
+accelerometer is still), less ``RATE_FLOOR`` = 0.5 °/s so that bias drift is not taken for
+motion (gyro in rad/s, as a :class:`~acs_jax.recording.Recording` holds it). A sample is
+static where ``r(t) < k``.
 
 **Window from the shortest pose.** ``W = min_pose_s / 3`` (``WINDOW_FRACTION``), so a pose of
 ``min_pose_s`` still has ``2/3`` of its samples at the centre of an all-static window; a
@@ -66,6 +70,7 @@ MIN_WINDOW_SAMPLES = 8      # a variance needs a few samples, whatever the rate
 DEFAULT_KS = (2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0)   # thresholds, multiples of the static level
 MIN_SEPARATION_DEG = 2.0    # consecutive poses closer than this (gravity and rotation) are one pose
 ACCEPT_FRACTION = 0.9       # a pose must last at least this fraction of min_pose_s
+RATE_FLOOR = np.radians(0.5)   # rad/s: a mean gyro rate this far from the static bias is not yet motion
 _BRIDGE = 3.0               # gaps below BRIDGE·k and at most one window long are noise, not motion
 _CANDIDATE = 100.0          # candidate regions: ratio below CANDIDATE·k
 
@@ -77,8 +82,14 @@ def moving_variance(x, n: int) -> np.ndarray:
     Running sums in float64 of the globally de-meaned signal (float32 would lose the small
     static variances); detection is preprocessing, nothing to differentiate.
     """
+    return _moving_moments(x, n)[1]
+
+
+def _moving_moments(x, n: int):
+    """``(mean (N, 3), ς (N,))`` over a centred window of ``n`` samples."""
     x = np.asarray(x, np.float64)
-    x = x - x.mean(0)
+    mu = x.mean(0)
+    x = x - mu
     n = max(int(n), 2)
     c1 = np.concatenate([np.zeros((1, 3)), np.cumsum(x, axis=0)])
     c2 = np.concatenate([np.zeros((1, 3)), np.cumsum(x * x, axis=0)])
@@ -89,7 +100,7 @@ def moving_variance(x, n: int) -> np.ndarray:
     cnt = np.maximum(hi - lo, 1)[:, None].astype(np.float64)
     m = (c1[hi] - c1[lo]) / cnt
     v = np.maximum((c2[hi] - c2[lo]) / cnt - m * m, 0.0)
-    return np.linalg.norm(v, axis=-1)
+    return m + mu, np.linalg.norm(v, axis=-1)
 
 
 def variance_magnitude(acc, rate: float, window: float) -> np.ndarray:
@@ -138,9 +149,14 @@ def motion_ratio(acc, gyr, rate: float, n_window: int) -> tuple[np.ndarray, dict
     r = sa / la
     info = {"acc_level": la, "gyr_level": None}
     if gyr is not None:
-        sg = moving_variance(gyr, n_window)
+        mg, sg = _moving_moments(gyr, n_window)
         lg = static_level(sg, _quantum_floor(gyr))
-        r = np.maximum(r, sg / lg)
+        # a steady rotation has no gyro variance: add the squared mean rate above the static bias, less
+        # RATE_FLOOR (bias drift is not motion; slower turns move a pose by < 0.25 deg per window)
+        still = sa / la < 3.0
+        b = np.median(np.asarray(gyr, np.float64)[still] if still.sum() > n_window else gyr, axis=0)
+        e = np.maximum(np.linalg.norm(mg - b, axis=1) - RATE_FLOOR, 0.0) ** 2
+        r = np.maximum(r, (sg + e) / lg)
         info["gyr_level"] = lg
     return r, info
 
