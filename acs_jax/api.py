@@ -163,12 +163,10 @@ class FilterSource:
 
             p, cfg = self.params_spec, self.config_spec
             if p is None:
-                from acs_jax.config import load_filter
-
+                from acs_jax.filter.files import load_filter
                 params, file_cfg = load_filter(None)
             elif self._is_path(p):
-                from acs_jax.config import load_filter
-
+                from acs_jax.filter.files import load_filter
                 try:
                     params, file_cfg = load_filter(p)
                 except FileNotFoundError:

@@ -187,7 +187,7 @@ def tune(train: list[Recording], calib, sizes: Sizes, out_dir: Path, progress=No
     Returns ``(tuned FilterParams, info)``; raises :class:`Unavailable` without ``acs_jax.tune``.
     """
     _optional("acs_jax.tune", "tuning")
-    from acs_jax.config import save_filter_params
+    from acs_jax.filter.files import save_filter_params
     from acs_jax.filter.params import FilterParams
     from acs_jax.tune import FreeSet, LossSpec, Trainer, TrainSettings, make_data
 

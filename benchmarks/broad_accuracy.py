@@ -49,8 +49,7 @@ def ours(recs, params_path, use_mag):
     """The file's parameters and [config] (9D/6D from ``use_mag``), all trials in one
     streamed batch (``acs_jax.batch.run_quats``: vmap of the scan driver)."""
     from acs_jax.batch import make_batch, run_quats
-    from acs_jax.config import load_filter
-
+    from acs_jax.filter.files import load_filter
     p, config = load_filter(params_path)
     q = np.asarray(run_quats(p, config.replace(use_mag=use_mag), make_batch(recs), progress=False), dtype=np.float64)
     return [q[: r.n, k] for k, r in enumerate(recs)]

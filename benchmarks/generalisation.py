@@ -77,8 +77,7 @@ class Ours:
     """Our filter from a parameter file (9D) and its 6D counterpart."""
 
     def __init__(self, path9: Path, path6: Path | None):
-        from acs_jax.config import load_filter
-
+        from acs_jax.filter.files import load_filter
         self.p9, self.c9 = load_filter(path9)
         self.c9 = self.c9.replace(use_mag=True)
         if path6 is not None and path6.exists():

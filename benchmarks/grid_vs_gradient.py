@@ -35,7 +35,7 @@ def main(argv=None):
     ap.add_argument("--json", default=None, help="write results as JSON here")
     a = ap.parse_args(argv)
 
-    from acs_jax.config import load_filter
+    from acs_jax.filter.files import load_filter
     from acs_jax.filter.params import FilterParams
     from acs_jax.io.broad import load_broad
     from acs_jax.tune.losses import LossSpec, reduce_losses, sample_loss

@@ -33,7 +33,7 @@ import jax
 import numpy as np
 
 from acs_jax.sim.calibration_procedures import paper_calibration
-from acs_jax.config import load_filter
+from acs_jax.filter.files import load_filter
 from acs_jax.rotation import quat_to_rpy
 from acs_jax.sim.paper import EXPERIMENTS, PAPER_FIGURES, PAPER_PARAMS, estimate, score, simulate_experiments
 from acs_jax.sim.sensor_spec import load_sensor_preset

@@ -6,7 +6,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from acs_jax.config import CONFIG_DIR, load_filter, load_filter_params, read_toml
+from acs_jax.config import CONFIG_DIR, read_toml
+
+from acs_jax.filter.files import load_filter, load_filter_params
 from acs_jax.filter import FilterConfig, FilterParams
 
 ALL = sorted(CONFIG_DIR.rglob("*.toml"))

@@ -42,8 +42,7 @@ def _wxyz(rot: Rotation) -> np.ndarray:
 def test_correct_every_is_a_validated_static_setting_never_fitted(tmp_path):
     """``correct_every`` is a whole number in :class:`FilterConfig` (static), not a parameter:
     validated on construction, refused as a free tuning parameter, refused under [filter]."""
-    from acs_jax.config import load_filter
-
+    from acs_jax.filter.files import load_filter
     assert FilterConfig().correct_every == 12
     assert FilterConfig(correct_every=3).correct_every == 3
     assert FilterConfig(correct_every=3.0).correct_every == 3  # a TOML 3.0 is the whole number 3

@@ -26,7 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from acs_jax.config import load_filter
+from acs_jax.filter.files import load_filter
 from acs_jax.filter import (FILTER_SPECS, FilterConfig, FilterParams, Inputs, MetricSums, Outputs, Reference, Sums,
                             run, scan, scan_filter, to_inputs)
 from acs_jax.metrics import broad_rmse, error_angles

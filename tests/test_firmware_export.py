@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from acs_jax.cli.main import main as cli_main
-from acs_jax.config import CONFIG_DIR, load_filter_params
+from acs_jax.config import CONFIG_DIR
+from acs_jax.filter.files import load_filter_params
 from acs_jax.export import hex_literal, parse_hex_literal
 from acs_jax.export.constants import _K
 from acs_jax.export.firmware import C_SOURCES, C_UNITS, FIRMWARE_SRC, render_params_header, resolve_config
@@ -108,6 +109,15 @@ def test_settings_defaults_come_from_the_config():
     p = FilterParams.default()
     text = render_params_header(p, config=FilterConfig(correct_every=3, use_mag=False))
     assert "#define ACS_DEFAULT_CORRECT_EVERY 3UL" in text and "#define ACS_DEFAULT_USE_MAG 0" in text
+    assert "#define ACS_DEFAULT_GYR_RANGE 0x0p+0f" in text and "#define ACS_DEFAULT_CORRECTION_HZ 0x0p+0f" in text
+    if hasattr(FilterConfig, "for_rate"):  # issue 15/16: the schedule in Hz and the sensor ranges
+        text = render_params_header(p, config=FilterConfig(correct_every=None, correction_hz=25.0, gyr_range=0.5,
+                                                           acc_range=12.0), rate_hz=200.0)
+        consts = {k: parse_hex_literal(v) for k, v in DEFINE.findall(text)}
+        assert "#define ACS_DEFAULT_CORRECT_EVERY 0UL" in text
+        assert (consts["ACS_DEFAULT_CORRECTION_HZ"], consts["ACS_DEFAULT_SAMPLE_RATE_HZ"]) == (25.0, 200.0)
+        assert (consts["ACS_DEFAULT_GYR_RANGE"], consts["ACS_DEFAULT_ACC_RANGE"]) == (np.float32(0.5), 12.0)
+        assert consts["ACS_DEFAULT_MAG_RANGE"] == 0.0
     assert resolve_config(p, FilterConfig(correct_every=7)).correct_every == 7
     if "correct_every" not in type(p).names():  # the schedule is the config's alone
         assert resolve_config(p) == FilterConfig()
@@ -165,12 +175,16 @@ def test_ctypes_mirror_matches_the_c_struct_field_by_field(tmp_path):
         from acs_jax.filter.state import flat_names
     except ImportError:
         pytest.skip("acs_jax.filter.state.flat_names not available")
-    # JAX fields the C has no use for, by name (a new one must be added here on purpose):
-    # the gates are diagnostics (Output); the clip flags act only with a sensor range
-    # (issue 16, D9), which the C does not take yet: without one the JAX ignores them too
-    c_lacks = {"acc_gate", "mag_gate", "acc_clip", "gyr_clip"}
-    missing = set(flat_names()) - set(c_names) - c_lacks
+    # both ways: every JAX state field is a C field, and every C field is a JAX one but
+    # those listed here on purpose (the settings, copied at init, and caches of values
+    # that depend on dt only)
+    c_only = {"correct_every", "use_mag", "gyr_clip_thr", "acc_clip_thr", "mag_clip_thr", "gyr_clip_k", "clip_on",
+              "clipped", "cache_ok", "c_key", "c_dt", "c_a_gyr", "c2_key", "c_a_acc", "c_a_mag", "cache2_ok"}
+    missing = set(flat_names()) - set(c_names)
     assert not missing, f"JAX state fields with no C field: {sorted(missing)}"
+    extra = set(c_names) - set(flat_names()) - c_only
+    assert not extra, f"C state fields that are neither JAX state fields nor listed C-only ones: {sorted(extra)}"
+    assert not c_only & set(flat_names()), sorted(c_only & set(flat_names()))
 
 
 def test_calibration_export_matches_jax(tmp_path):

@@ -84,7 +84,8 @@ def test_installed_package_reads_its_own_copies(wheel, tmp_path):
     code = f"""
 import json, sys
 import acs_jax
-from acs_jax.config import CONFIG_DIR, load_filter_params, read_toml
+from acs_jax.config import CONFIG_DIR, read_toml
+from acs_jax.filter.files import load_filter_params
 from acs_jax.export.firmware import C_SOURCES, FIRMWARE_SRC, export_firmware
 from acs_jax.io.registry import preset_paths
 from acs_jax.sim.sensor_spec import list_sensor_presets, load_sensor_preset

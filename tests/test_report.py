@@ -69,7 +69,7 @@ def test_make_report_analytic(tmp_path):
 def test_cli_report_on_mcap(tmp_path):
     from acs_jax.cli.main import main
     from acs_jax.cli.report import load_input
-    from acs_jax.config import load_filter_params
+    from acs_jax.filter.files import load_filter_params
     from acs_jax.filter import FilterConfig, run, to_inputs
 
     peers = tmp_path / "peers.json"

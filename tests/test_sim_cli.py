@@ -79,7 +79,7 @@ def test_cli_errors_are_one_line(small_preset, tmp_path, capsys):
 
 def test_paper_filter_config_loads():
     """configs/paper_nesl.toml is a complete [filter] table that differs from the defaults."""
-    from acs_jax.config import load_filter_params
+    from acs_jax.filter.files import load_filter_params
     from acs_jax.sim.paper import PAPER_PARAMS
 
     p, d = load_filter_params(PAPER_PARAMS).values(), load_filter_params(CONFIG_DIR / "default.toml").values()

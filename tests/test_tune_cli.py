@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from acs_jax.cli.main import main
-from acs_jax.config import load_filter, load_filter_params, read_toml
+from acs_jax.config import read_toml
+from acs_jax.filter.files import load_filter, load_filter_params
 from acs_jax.filter.config import FilterConfig
 from acs_jax.io.npz import save_npz
 from acs_jax.tune import runner

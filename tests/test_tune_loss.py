@@ -110,8 +110,7 @@ def test_tuning_configs_load(name):
 def test_tuned_parameter_files_load(name):
     from acs_jax.config import read_toml
 
-    from acs_jax.config import load_filter
-
+    from acs_jax.filter.files import load_filter
     p, fcfg = load_filter(CONFIG_DIR / name)
     meta = read_toml(CONFIG_DIR / name)["tuning"]
     cfg = load_tune_config(CONFIG_DIR / meta["config"])

@@ -101,8 +101,7 @@ def gap_segments(rec, args) -> list:
 
 
 def load_params(path):
-    from acs_jax.config import load_filter_params
-
+    from acs_jax.filter.files import load_filter_params
     try:
         return load_filter_params(path)
     except (ValueError, KeyError, TypeError) as e:

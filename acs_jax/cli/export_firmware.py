@@ -39,14 +39,15 @@ def _load_calib(path: Path):
 
 
 def run(args) -> int:
-    from acs_jax.config import load_filter_params, read_toml
+    from acs_jax.config import read_toml
+    from acs_jax.filter.files import load_filter_params
     from acs_jax.export.firmware import export_firmware
 
     try:
         params = load_filter_params(args.params)
         config = None
         try:
-            from acs_jax.config import load_filter_config
+            from acs_jax.filter.files import load_filter_config
         except ImportError:
             load_filter_config = None
         if load_filter_config is not None:

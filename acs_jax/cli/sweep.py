@@ -182,8 +182,7 @@ def main(args) -> int:
     from acs_jax.batch import batch_mesh, make_batch
     from acs_jax.batch.sweep import METRICS, axis_values, check_sweepable, grid_params, sweep
     from acs_jax.cli.common import load_calib
-    from acs_jax.config import load_filter
-
+    from acs_jax.filter.files import load_filter
     log = bool(s.get("log", False))
     axes = {}
     for text in s["param"]:

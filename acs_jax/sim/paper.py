@@ -45,7 +45,8 @@ import numpy as np
 
 from acs_jax.atomic import atomic_path, atomic_write
 from acs_jax.calibration.model import Calibration
-from acs_jax.config import CONFIG_DIR, load_filter
+from acs_jax.config import CONFIG_DIR
+from acs_jax.filter.files import load_filter
 from acs_jax.filter import FilterConfig, Quaternions, run, to_inputs
 from acs_jax.metrics import error_angles
 from acs_jax.recording import Recording

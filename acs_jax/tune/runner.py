@@ -9,7 +9,7 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-from acs_jax.config import load_filter, save_filter_params
+from acs_jax.filter.files import load_filter, save_filter_params
 from acs_jax.filter.config import FilterConfig
 from acs_jax.filter.params import FilterParams
 from acs_jax.recording import Recording, RecordingError
@@ -136,6 +136,6 @@ def save_result(path, cfg: TuneConfig, trainer: Trainer, res: TrainResult, extra
     if extra:
         meta.update(extra)
     header = (f"acs_jax filter parameters tuned by `acs-jax tune --config {cfg.path.name}`.\n"
-              "Read with acs_jax.config.load_filter; [tuning] records how they were made.")
+              "Read with acs_jax.filter.files.load_filter; [tuning] records how they were made.")
     save_filter_params(path, p, extra_tables={"tuning": meta}, header=header, config=trainer.config)
     return meta
