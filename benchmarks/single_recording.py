@@ -2,7 +2,7 @@
 
 Side by side in one run:
 
-* ``acs-jax estimate`` (a subprocess, wall time and its peak RSS from ``wait4``) on
+* ``acs-jax estimate`` (a subprocess, wall time and its peak RSS from GNU ``time``) on
   (a) one BROAD trial (``02_undisturbed_slow_rotation_B``, 53 k samples) and (b) a 1-hour
   286 Hz recording (the BROAD trials joined end to end until 1.03 M samples, written once
   as a plain ``.npz``), each with a **cold** cache (an empty ``ACS_JAX_CACHE``: no C
@@ -43,18 +43,23 @@ RATE = 286.0
 
 
 def run_cli_rss(argv, cache: Path, timeout: int = 900) -> dict:
-    """One ``python -m acs_jax ...`` run: wall time (s), the child's peak RSS (MB, ``os.wait4``), exit code."""
+    """One ``python -m acs_jax ...`` run: wall time (s), peak RSS (MB) and exit code.
+
+    The peak RSS is GNU time's ``%M`` (its child's, with that child's own helper processes):
+    a child forked straight from this process would report this process's RSS at the fork
+    as its own peak (Linux keeps the high-water mark across ``exec``)."""
     env = {**os.environ, "ACS_JAX_CACHE": str(cache), "PYTHONPATH": str(REPO)}
-    t0 = time.perf_counter()
-    with open(os.devnull, "wb") as devnull, tempfile.TemporaryFile() as errf:
-        p = subprocess.Popen([sys.executable, "-m", "acs_jax", *map(str, argv)], cwd=REPO, env=env,
-                             stdout=devnull, stderr=errf)
-        _, status, ru = os.wait4(p.pid, 0)
+    with tempfile.TemporaryDirectory() as td:
+        mf = Path(td) / "rss"
+        t0 = time.perf_counter()
+        p = subprocess.run(["/usr/bin/time", "-f", "%M", "-o", str(mf), sys.executable, "-m", "acs_jax",
+                            *map(str, argv)], cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                           timeout=timeout)
         wall = time.perf_counter() - t0
-        p.returncode = os.waitstatus_to_exitcode(status)
-        errf.seek(0)
-        err = errf.read().decode(errors="replace")
-    return {"wall_s": round(wall, 3), "peak_rss_mb": round(ru.ru_maxrss / 1024.0, 1), "rc": p.returncode,
+        lines = [x for x in mf.read_text().split() if x.isdigit()] if mf.exists() else []
+        rss = int(lines[-1]) / 1024.0 if lines else float("nan")
+    err = p.stderr.decode(errors="replace")
+    return {"wall_s": round(wall, 3), "peak_rss_mb": round(rss, 1), "rc": p.returncode,
             **({"stderr_tail": err[-600:]} if p.returncode else {})}
 
 
