@@ -42,7 +42,7 @@ FILTER_SPECS = (
     Spec("mag_dip_sharpness", "-", 60.0, "sharpness of the R rise on the dip deviation"),
     Spec("mag_gate_gain", "-", 10.0, "factor by which R of the heading update rises in a magnetic disturbance"),
     Spec("mag_ref_tau", "s", 100.0, "time constant with which the reference field norm and dip follow undisturbed readings"),
-    Spec("mag_innov_threshold", "rad", 0.2, "heading innovation (beyond 3 sigma of the heading estimate) above which R of the heading update rises: lower rejects more field-direction disturbances, but follows the compass less after gyro drift"),
+    Spec("mag_innov_threshold", "rad", 0.3, "heading innovation (beyond 3 sigma of the heading estimate) above which R of the heading update rises: lower rejects more field-direction disturbances, but follows the compass less after gyro drift"),
     Spec("mag_innov_sharpness", "1/rad", 20.0, "sharpness of the R rise on the heading innovation"),
     Spec("mag_new_time", "s", 20.0, "a disturbed field that stays steady (norm and dip constant) this long is accepted as the new reference: shorter recovers sooner from a changed surrounding, longer rejects slow disturbances for longer"),
     Spec("mag_cand_tau", "s", 2.0, "time constant of the candidate field (norm, dip) whose steadiness the new-field timer tests"),
