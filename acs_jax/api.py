@@ -111,6 +111,24 @@ def _firmware_src() -> Path:
 
 
 @functools.lru_cache(maxsize=1)
+def _config_class():
+    """:class:`acs_jax.filter.config.FilterConfig`, loaded from its file alone when the
+    ``acs_jax.filter`` package (whose ``__init__`` imports JAX) is not imported yet."""
+    mod = sys.modules.get("acs_jax.filter.config")
+    if mod is None:
+        import importlib.util
+
+        name = "_acs_jax_filter_config_standalone"
+        mod = sys.modules.get(name)
+        if mod is None:
+            spec = importlib.util.spec_from_file_location(name, _PKG / "filter" / "config.py")
+            mod = importlib.util.module_from_spec(spec)
+            sys.modules[name] = mod
+            spec.loader.exec_module(mod)
+    return mod.FilterConfig
+
+
+@functools.lru_cache(maxsize=1)
 def _code_fingerprint() -> bytes:
     """SHA-256 over the sources that decide the exported header and library: the C, the
     binding, and the Python that reads parameter files and computes the constants."""
@@ -118,7 +136,8 @@ def _code_fingerprint() -> bytes:
     fw = _firmware_src()
     files = sorted(p for p in fw.glob("*.[ch]") if p.name != "acs_params.h")
     files += sorted((fw / "host").glob("*.c"))
-    files += [_PKG / n for n in ("config.py", "params.py", "filter/params.py", "filter/config.py", "filter/ops.py",
+    files += [_PKG / n for n in ("config.py", "params.py", "filter/params.py", "filter/config.py", "filter/files.py",
+                                 "filter/ops.py",
                                  "calibration/model.py", "calibration/io.py")]
     files += sorted((_PKG / "export").glob("*.py"))
     for p in files:
@@ -190,28 +209,26 @@ class FilterSource:
         return self._loaded
 
     def schedule_samples(self, dt_med: float | None):
-        """``(needs the rate, correct_every)`` when the schedule is set in Hz
-        (``[config] correction_hz`` without ``correct_every``): resolved as
-        :meth:`FilterConfig.for_rate` does, from the file's text (no JAX); else ``(False, None)``."""
+        """``(needs the rate, correct_every)`` when the schedule is set in Hz (the config's
+        ``correction_hz`` without ``correct_every``, as the defaults have it): resolved by
+        :meth:`FilterConfig.for_rate` for the median step ``dt_med``; ``(False, None)`` when
+        the config gives ``correct_every``. Reads the file's ``[config]`` without JAX."""
+        FC = _config_class()
         cfg = self.config_spec
-        if cfg is not None:
-            if getattr(cfg, "correct_every", 1) is not None:
-                return False, None
-            return True, (None if dt_med is None else cfg.for_rate(1.0 / dt_med).correct_every)
-        if not self._is_path(self.params_spec):
-            return False, None
-        import tomllib
+        if cfg is None:
+            if self._is_path(self.params_spec):
+                import tomllib
 
-        try:
-            table = tomllib.loads(Path(self.params_spec).read_text()).get("config", {})
-        except (OSError, ValueError):
-            return False, None  # the loader reports it
-        hz = table.get("correction_hz") if isinstance(table, dict) else None
-        if hz is None or table.get("correct_every") is not None:
+                try:
+                    table = tomllib.loads(Path(self.params_spec).read_text()).get("config", {})
+                    cfg = FC.from_toml_table(table if isinstance(table, dict) else {}, source=str(self.params_spec))
+                except (OSError, ValueError, TypeError):
+                    return False, None  # the loader reports it
+            else:
+                cfg = FC()
+        if getattr(cfg, "correct_every", 1) is not None:
             return False, None
-        if dt_med is None:
-            return True, None
-        return True, max(1, int(round((1.0 / dt_med) / float(hz))))
+        return True, (None if dt_med is None else cfg.for_rate(1.0 / dt_med).correct_every)
 
     def c_key(self, use_mag: bool, dt_med: float | None = None) -> str | None:
         """Index key of the C library for these sources (None when it cannot be known
