@@ -113,6 +113,13 @@ void acs_align_step(acs_state *s, const float a[3], const float m[3])
             acs_quat_rotate(s->q, mm, me);
             s->mag_norm_ref = acs_norm3_eps(mm);
             s->mag_dip_ref = -me[2] / s->mag_norm_ref;
+            s->mag_cand_norm = s->mag_norm_ref; /* the candidate starts at the references */
+            s->mag_cand_dip = s->mag_dip_ref;
+            s->mag_new_t = 0.0f;
+            s->acc_gate = 0.0f;
+            s->mag_gate = 0.0f;
+            s->acc_clip = 0;
+            s->gyr_clip = 0;
             acs_interval_clear(s);
             s->aligned = 1;
         }

@@ -49,10 +49,19 @@ static float tilt_update(acs_state *s, const float r[9], const float a[3], float
 {
     const float ax = a[0], ay = a[1], az = a[2];
     const float e_h = dt_c < ACS_ACC_LP_EARTH_HMAX ? dt_c : ACS_ACC_LP_EARTH_HMAX; /* jnp.minimum */
-    float f0, f1, f2, e0, e1, e2, nrm, r_t, k_t, tx, ty;
+    float f0, f1, f2, e0, e1, e2, nrm, gate, r_t, k_t, tx, ty;
     f0 = (r[0] * ax + r[1] * ay) + r[2] * az;
     f1 = (r[3] * ax + r[4] * ay) + r[5] * az;
     f2 = (r[6] * ax + r[7] * ay) + r[8] * az;
+    if (s->gyr_clip) { /* a clipped gyro in the interval: the low-pass history was seen
+                        * through a wrong attitude; restart it from this measurement */
+        s->acc_earth[0] = f0;
+        s->acc_earth[1] = f1;
+        s->acc_earth[2] = f2;
+        s->acc_earth_rate[0] = 0.0f;
+        s->acc_earth_rate[1] = 0.0f;
+        s->acc_earth_rate[2] = 0.0f;
+    }
     {   /* earth-frame 2nd-order low-pass: v += w2 h (f - e) - 2 zeta w h v; e += h v */
         float *v = s->acc_earth_rate;
         const float *e = s->acc_earth;
@@ -65,9 +74,10 @@ static float tilt_update(acs_state *s, const float r[9], const float a[3], float
         e2 = e[2] + e_h * v[2];
     }
     nrm = 1.0f / sqrtf(((e0 * e0 + e1 * e1) + e2 * e2) + 1e-12f);
-    r_t = (ACS_ACC_NOISE2 * inv_dt)
-          * (1.0f + ACS_ACC_GATE_GAIN * acs_smooth_step(ACS_ACC_GATE_SHARPNESS * (dev - ACS_ACC_GATE_THRESHOLD)));
-    k_t = p_tilt / (p_tilt + r_t);
+    gate = acs_smooth_step(ACS_ACC_GATE_SHARPNESS * (dev - ACS_ACC_GATE_THRESHOLD));
+    s->acc_gate = gate;
+    r_t = (ACS_ACC_NOISE2 * inv_dt) * (1.0f + ACS_ACC_GATE_GAIN * gate);
+    k_t = s->acc_clip ? 0.0f : p_tilt / (p_tilt + r_t); /* a clipped accelerometer sample: no update */
     tx = k_t * (e1 * nrm); /* theta_t = k_t (u_y, -u_x, 0) */
     ty = -k_t * (e0 * nrm);
     s->acc_earth[0] = e0 + ty * e2; /* core._tilt: v + theta_t x v */
@@ -85,17 +95,38 @@ static float tilt_update(acs_state *s, const float r[9], const float a[3], float
     return (1.0f - k_t) * p_tilt;
 }
 
-/* ---- yaw Kalman update on the tilt-corrected field; returns theta_z, updates *p_yaw and
- * the magnetic references */
+/* ---- yaw Kalman update on the tilt-corrected field, with disturbance gates (norm, dip,
+ * heading innovation) and the new-field time-out (correct.heading_update); returns
+ * theta_z, updates *p_yaw (in: predicted), the magnetic references and the candidate.
+ * skip (a clipped magnetometer): gain 0, references, candidate and timer kept. */
+static float field_gate_n(float m_norm, float n_ref)
+{
+    const float r_n = fabsf(m_norm / (n_ref > 1e-6f ? n_ref : 1e-6f) - 1.0f);
+    return acs_smooth_step(ACS_MAG_NORM_SHARPNESS * (r_n - ACS_MAG_NORM_THRESHOLD));
+}
+
+static float field_gate_d(float sdip, float s_ref)
+{
+    const float r_d = fabsf(sdip - s_ref);
+    return acs_smooth_step(ACS_MAG_DIP_SHARPNESS * (r_d - ACS_MAG_DIP_THRESHOLD));
+}
+
+static float clip01(float x)
+{
+    x = x > 0.0f ? x : 0.0f; /* jnp.clip = min(max(x, 0), 1) */
+    return x < 1.0f ? x : 1.0f;
+}
+
 static float heading_update(acs_state *s, const float r[9], const float m[3], float tx, float ty, float dt_c,
-                            float inv_dt, float *p_yaw)
+                            float inv_dt, float *p_yaw, int skip)
 {
     const float mx = m[0], my = m[1], mz = m[2];
-    float n0, n1, n2, f0, f1, f2, delta_y, m_norm, sdip, n_ref0, s_ref0, r_n, r_d, mgate, r_y, k_y, gam;
+    float n0, n1, n2, f0, f1, f2, delta_y, m_norm, sdip, n_ref0, s_ref0, c_n0, c_d0, g_n, g_d, g_i, c_n, c_d;
+    float g_sum, steady, disturbed, new_t, accept, gate, r_y, k_y, gam, gc, n_ref, s_ref;
     n0 = (r[0] * mx + r[1] * my) + r[2] * mz;
     n1 = (r[3] * mx + r[4] * my) + r[5] * mz;
     n2 = (r[6] * mx + r[7] * my) + r[8] * mz;
-    f0 = n0 + ty * n2; /* the field after the tilt correction (core._tilt) */
+    f0 = n0 + ty * n2; /* the field after the tilt correction (ops.tilt_vec) */
     f1 = n1 - tx * n2;
     f2 = (n2 + tx * n1) - ty * n0;
     delta_y = f0 / sqrtf((f0 * f0 + f1 * f1) + 1e-12f);
@@ -108,19 +139,50 @@ static float heading_update(acs_state *s, const float r[9], const float m[3], fl
         n_ref0 = s->mag_norm_ref;
         s_ref0 = s->mag_dip_ref;
     }
-    r_n = fabsf(m_norm / (n_ref0 > 1e-6f ? n_ref0 : 1e-6f) - 1.0f);
-    r_d = fabsf(sdip - s_ref0);
-    mgate = acs_smooth_step(ACS_MAG_NORM_SHARPNESS * (r_n - ACS_MAG_NORM_THRESHOLD))
-            + acs_smooth_step(ACS_MAG_DIP_SHARPNESS * (r_d - ACS_MAG_DIP_THRESHOLD));
-    r_y = (ACS_MAG_NOISE2 * inv_dt) * (1.0f + ACS_MAG_GATE_GAIN * mgate);
-    k_y = *p_yaw / (*p_yaw + r_y);
+    if (s->mag_cand_norm <= 0.0f) { /* ... and the candidate */
+        c_n0 = m_norm;
+        c_d0 = sdip;
+    } else {
+        c_n0 = s->mag_cand_norm;
+        c_d0 = s->mag_cand_dip;
+    }
+    g_n = field_gate_n(m_norm, n_ref0);
+    g_d = field_gate_d(sdip, s_ref0);
+    /* the heading innovation beyond 3 sigma of the heading estimate: a field turned in the
+     * horizontal plane disagrees with the gyro-propagated heading */
+    g_i = acs_smooth_step(ACS_MAG_INNOV_SHARPNESS * ((fabsf(delta_y) - ACS_MAG_INNOV_THRESHOLD) - 3.0f * sqrtf(*p_yaw)));
+    /* new-field time-out: the timer runs while the field is disturbed but steady (the
+     * candidate agrees with the reading); past mag_new_time the field is accepted */
+    c_n = field_gate_n(m_norm, c_n0);
+    c_d = field_gate_d(sdip, c_d0);
+    steady = c_n + c_d;
+    steady = 1.0f - (steady < 1.0f ? steady : 1.0f);
+    g_sum = (g_n + g_d) + g_i;
+    disturbed = g_sum < 1.0f ? g_sum : 1.0f;
+    new_t = (s->mag_new_t + dt_c) * (disturbed * steady);
+    accept = acs_hermite_step(2.0f * clip01(new_t / ACS_MAG_NEW_TIME - 1.0f) - 1.0f);
+    gate = g_sum * (1.0f - accept);
+    s->mag_gate = gate;
+    r_y = (ACS_MAG_NOISE2 * inv_dt) * (1.0f + ACS_MAG_GATE_GAIN * gate);
+    if (skip) {
+        k_y = 0.0f;
+        gam = 0.0f;
+        gc = 0.0f;
+        accept = 0.0f;
+        new_t = s->mag_new_t;
+    } else {
+        k_y = *p_yaw / (*p_yaw + r_y);
+        gam = clip01(dt_c / ACS_MAG_REF_TAU) * (1.0f - 0.5f * (gate < 2.0f ? gate : 2.0f));
+        gc = clip01(dt_c / ACS_MAG_CAND_TAU);
+    }
     *p_yaw = (1.0f - k_y) * *p_yaw;
-    gam = dt_c / ACS_MAG_REF_TAU;
-    gam = gam > 0.0f ? gam : 0.0f; /* jnp.clip = min(max(g, 0), 1) */
-    gam = gam < 1.0f ? gam : 1.0f;
-    gam = gam * (1.0f - 0.5f * mgate);
-    s->mag_norm_ref = n_ref0 + gam * (m_norm - n_ref0);
-    s->mag_dip_ref = s_ref0 + gam * (sdip - s_ref0);
+    n_ref = n_ref0 + gam * (m_norm - n_ref0);
+    s_ref = s_ref0 + gam * (sdip - s_ref0);
+    s->mag_norm_ref = n_ref + accept * (c_n0 - n_ref);
+    s->mag_dip_ref = s_ref + accept * (c_d0 - s_ref);
+    s->mag_cand_norm = c_n0 + gc * (m_norm - c_n0);
+    s->mag_cand_dip = c_d0 + gc * (sdip - c_d0);
+    s->mag_new_t = new_t;
     return k_y * delta_y;
 }
 
@@ -151,7 +213,7 @@ void acs_correct(acs_state *restrict s, const acs_propagation *restrict p, const
 
     /* ---- rest weight of this correction (its accelerometer factor is held until the next) */
     dev = fabsf(sqrtf(((a[0] * a[0] + a[1] * a[1]) + a[2] * a[2]) + 1e-12f) - ACS_GRAVITY);
-    s->rest_acc = acs_rest_acc(dev);
+    s->rest_acc = s->acc_clip ? 0.0f : acs_rest_acc(dev); /* a clipped accelerometer: not at rest */
     rest = (ACS_HOLD > 0.0f ? p->rest_gyr : acs_rest_gyr(p->omega)) * s->rest_acc;
 
     matrix(qp, r);
@@ -163,8 +225,12 @@ void acs_correct(acs_state *restrict s, const acs_propagation *restrict p, const
 
     p_tilt = tilt_update(s, r, a, dev, dt_c, inv_dt, p_tilt, &tx, &ty);
     if (s->use_mag) {
-        tz = heading_update(s, r, m, tx, ty, dt_c, inv_dt, &p_yaw);
+        tz = heading_update(s, r, m, tx, ty, dt_c, inv_dt, &p_yaw, (s->clipped >> 2) & 1u);
+    } else {
+        s->mag_gate = 0.0f;
     }
+    s->acc_clip = 0; /* the interval's flags are spent */
+    s->gyr_clip = 0;
 
     /* ---- both corrections: q = normalize(exp_small(theta) (x) q_p), theta = (tx, ty, tz) */
     acs_exp_small_ws((tx * tx + ty * ty) + tz * tz, &dw, &sc);
@@ -177,7 +243,10 @@ void acs_correct(acs_state *restrict s, const acs_propagation *restrict p, const
     q[3] = ((dw * qp[3] + dx * qp[2]) - dy * qp[1]) + dz * qp[0];
     acs_quat_normalize(q);
 
-    s->p_bias = bias_update(s, r, g, rest, p_bias, inv_dt, tx, ty, tz);
+    /* the bias feedback takes the heading correction only as far as the field is trusted
+     * (correct.correct: theta_b = (tx, ty, (1 - min(gate, 1)) tz)) */
+    s->p_bias = bias_update(s, r, g, rest, p_bias, inv_dt, tx, ty,
+                            s->use_mag ? tz * (1.0f - (s->mag_gate < 1.0f ? s->mag_gate : 1.0f)) : tz);
     s->p_tilt = p_tilt;
     s->p_yaw = p_yaw;
     s->q[0] = q[0];

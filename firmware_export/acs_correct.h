@@ -9,9 +9,11 @@
  *                direction; R_t = sigma_a^2/dt_c (1 + G_a s(k_a (d - d_a)));
  *                K = p_t / (p_t + R_t), theta_t = K (u_y, -u_x, 0)
  *   heading      m_e = R m + theta_t x R m; delta = m_e,x / |(m_e,x, m_e,y)|; R_psi rises
- *                with the norm and dip gates; the references follow undisturbed readings
+ *                with the norm, dip and innovation gates (released once a disturbed but
+ *                steady field has lasted mag_new_time); the references follow undisturbed
+ *                readings, a candidate follows every reading
  *   attitude     q = normalize(exp_small(theta) (x) q_p),  theta = (theta_t, K_psi delta)
- *   bias         b <- b + w K_b (g - b) - k_b R^T theta
+ *   bias         b <- b + w K_b (g - b) - k_b R^T theta_b, theta_b = (theta_t, (1 - min(gate_psi, 1)) K_psi delta)
  * (s, h: the smooth and Hermite steps of acs_math.h.)
  *
  * Part of acs_jax (MIT).

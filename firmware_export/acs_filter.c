@@ -25,6 +25,9 @@
  */
 #include "acs_filter.h"
 
+#include <math.h>
+#include <stdint.h>
+
 #include "acs_align.h"
 #include "acs_correct.h"
 #include "acs_inputs.h"
@@ -36,6 +39,100 @@ void acs_settings_default(acs_settings *settings)
 {
     settings->correct_every = ACS_DEFAULT_CORRECT_EVERY;
     settings->use_mag = ACS_DEFAULT_USE_MAG;
+    settings->sample_rate_hz = ACS_DEFAULT_SAMPLE_RATE_HZ;
+    settings->correction_hz = ACS_DEFAULT_CORRECTION_HZ;
+    settings->gyr_range = ACS_DEFAULT_GYR_RANGE;
+    settings->acc_range = ACS_DEFAULT_ACC_RANGE;
+    settings->mag_range = ACS_DEFAULT_MAG_RANGE;
+}
+
+#define ACS_N_MAX 16777216ul /* FilterConfig: correct_every <= 2^24 */
+
+/* (integer mantissa, exponent) of a positive finite float32: x = m 2^e, 2^23 <= m < 2^24 */
+static uint64_t mant_exp(float x, int *e)
+{
+    const uint32_t u = acs_bits_of(x);
+    uint64_t m = u & 0x7fffffu;
+    int ex = (int)((u >> 23) & 0xffu);
+    if (ex) {
+        m |= 0x800000u;
+    } else { /* subnormal: normalise */
+        ex = 1;
+        while (!(m & 0x800000u)) {
+            m <<= 1;
+            --ex;
+        }
+    }
+    *e = ex;
+    return m;
+}
+
+/* N = max(1, round(rate / hz)) of the exact quotient of two positive finite float32,
+ * rounded half to even (Python's round: FilterConfig.for_rate, whose float64 quotient of
+ * float32 values is never rounded onto or across a half), at most 2^24. Integer
+ * shift-and-subtract division: exact, and no division routine on any target. */
+static unsigned long schedule_n(float rate, float hz)
+{
+    int ea, eb, k, bit;
+    const uint64_t ma = mant_exp(rate, &ea), mb = mant_exp(hz, &eb);
+    uint64_t num, den, r, q = 0;
+    k = ea - eb; /* rate / hz = (ma / mb) 2^k, ma / mb in (1/2, 2) */
+    if (k > 24) {
+        return ACS_N_MAX;
+    }
+    if (k < -2) { /* below 1/4: rounds to 0 */
+        return 1ul;
+    }
+    num = ma << (k + 2); /* rate / hz = num / den, num < 2^51 */
+    den = mb << 2;
+    r = num;
+    for (bit = 26; bit >= 0; --bit) { /* num / den < 2^26 */
+        if ((den << bit) <= r) {
+            r -= den << bit;
+            q |= (uint64_t)1 << bit;
+        }
+    }
+    if (2u * r > den || (2u * r == den && (q & 1u))) {
+        ++q;
+    }
+    return q < 1u ? 1ul : (q > ACS_N_MAX ? ACS_N_MAX : (unsigned long)q);
+}
+
+/* the correction interval of the settings (acs_settings.h: correct_every wins, else the
+ * schedule in time, else 1) */
+static unsigned long settings_n(const acs_settings *c)
+{
+    if (c->correct_every >= 1u) {
+        return c->correct_every;
+    }
+    if (c->sample_rate_hz > 0.0f && c->correction_hz > 0.0f && c->sample_rate_hz - c->sample_rate_hz == 0.0f
+        && c->correction_hz - c->correction_hz == 0.0f) {
+        return schedule_n(c->sample_rate_hz, c->correction_hz);
+    }
+    return 1ul;
+}
+
+/* a range's clipping threshold ACS_CLIP_FRACTION * range (ops.clip_flags); +inf (never)
+ * without a range, or beyond the input saturation bound: the JAX tests the saturated
+ * reading min(|x|, max), which reaches such a threshold never, and any other exactly
+ * when |x| does */
+static float clip_thr(float range, float max)
+{
+    const float thr = range > 0.0f && range - range == 0.0f ? ACS_CLIP_FRACTION * range : INFINITY;
+    return thr <= max ? thr : INFINITY;
+}
+
+static int over3(const float x[3], float thr)
+{
+    return fabsf(x[0]) >= thr || fabsf(x[1]) >= thr || fabsf(x[2]) >= thr;
+}
+
+/* the sample's clipped readings, 1 gyro + 2 accelerometer + 4 magnetometer (finite
+ * inputs: the NaN rule has passed) */
+static unsigned char clip_code(const acs_state *s, const float g[3], const float a[3], const float *m)
+{
+    return (unsigned char)(over3(g, s->gyr_clip_thr) + 2 * over3(a, s->acc_clip_thr)
+                           + (m ? 4 * over3(m, s->mag_clip_thr) : 0));
 }
 
 static void reset(acs_state *s, const acs_settings *settings)
@@ -69,12 +166,26 @@ static void reset(acs_state *s, const acs_settings *settings)
     s->acc_earth_rate[2] = 0.0f;
     s->mag_norm_ref = 0.0f;
     s->mag_dip_ref = 0.0f;
+    s->mag_cand_norm = 0.0f;
+    s->mag_cand_dip = 0.0f;
+    s->mag_new_t = 0.0f;
+    s->acc_gate = 0.0f;
+    s->mag_gate = 0.0f;
     s->t = 0.0f;
     s->align_n = 0.0f;
     acs_interval_clear(s);
     s->phase = 0;
-    s->correct_every = settings->correct_every > 1u ? settings->correct_every : 1u; /* core: max(N, 1) */
+    s->correct_every = settings_n(settings);
     s->use_mag = (unsigned char)(settings->use_mag != 0);
+    s->gyr_clip_thr = clip_thr(settings->gyr_range, ACS_GYR_MAX);
+    s->acc_clip_thr = clip_thr(settings->acc_range, ACS_ACC_MAX);
+    s->mag_clip_thr = clip_thr(settings->mag_range, ACS_MAG_MAX);
+    s->gyr_clip_k = s->gyr_clip_thr < INFINITY ? ACS_GYR_CLIP_STD * settings->gyr_range : 0.0f;
+    s->clip_on = (unsigned char)(s->gyr_clip_thr < INFINITY || s->acc_clip_thr < INFINITY
+                                 || s->mag_clip_thr < INFINITY);
+    s->acc_clip = 0;
+    s->gyr_clip = 0;
+    s->clipped = 0;
     s->aligned = 0;
     s->started = 0;
     s->cache_ok = 0;
@@ -125,7 +236,18 @@ void acs_update(acs_state *s, const float gyr[3], const float acc[3], const floa
     a = acs_inputs_fast(s, gyr, acc, mag, &temp, dt, first, g, ab);
     s->phase = wrap ? 0u : s->phase + 1u;
     if (!a) { /* a missing sample (NaN/Inf input): the state is held */
+        s->clipped = 0;
         return;
+    }
+    if (s->clip_on) { /* a sensor range is set (acs_settings.h): clipped readings */
+        const unsigned char c = clip_code(s, gyr, a, mag);
+        s->clipped = c;
+        if (c & 1u) { /* a clipped gyro: its rate beyond the range is unknown (step.py) */
+            float v = s->gyr_clip_k * s->c_dt;
+            v = v * v;
+            s->p_tilt = s->p_tilt + v;
+            s->p_yaw = s->p_yaw + v;
+        }
     }
 
     s->t = first ? 0.0f : s->t + s->c_dt;
@@ -133,6 +255,10 @@ void acs_update(acs_state *s, const float gyr[3], const float acc[3], const floa
     if (s->aligned) {
         acs_propagation p;
         acs_propagate(s, g, a, &p);
+        if (s->clipped) { /* the interval's clipped flags (never set without a range) */
+            s->gyr_clip = (unsigned char)(s->gyr_clip | (s->clipped & 1u));
+            s->acc_clip = (unsigned char)(s->acc_clip | ((s->clipped >> 1) & 1u));
+        }
         if (!wrap) { /* between corrections: the propagation, renormalised */
             if (first) { /* a start from q0: the first sample initialises the low-passes */
                 acs_inputs_slow(s, a, mag, use_mag, temp, p.dt_c, 1, ac, mc);
@@ -149,6 +275,11 @@ void acs_update(acs_state *s, const float gyr[3], const float acc[3], const floa
         acs_inputs_slow(s, a, mag, use_mag, temp, s->c_dt, first, ac, mc);
         acs_align_step(s, ac, mc);
     }
+}
+
+int acs_get_clipped(const acs_state *s)
+{
+    return (int)s->clipped;
 }
 
 void acs_get_quat(const acs_state *s, float q[4])

@@ -10,7 +10,7 @@
  *   acs_inputs     accelerometer/magnetometer low-pass + calibration  } every correct_every-th
  *   acs_correct    rest weight, tilt, heading and bias updates        } sample
  *
- * Settings (acs_settings.h: correct_every, use_mag) are given at init; the learned
+ * Settings (acs_settings.h: the schedule, use_mag, the sensor ranges) are given at init; the learned
  * constants come from the generated acs_params.h (`acs-jax export-firmware`).
  * Units: gyr rad/s, acc m/s^2 (specific force, +g up at rest), mag uT, temp degC, dt s.
  * Attitude: body->ENU quaternion (w, x, y, z); roll/pitch/yaw in rad, R = Rz(yaw) Ry(pitch) Rx(roll).
@@ -46,6 +46,10 @@ void acs_init_q(acs_state *s, const float q0[4], const acs_settings *settings);
  * skipped (the state held; only the correction schedule's clock advances). */
 void acs_update(acs_state *s, const float gyr[3], const float acc[3], const float mag[3],
                 float temp, float dt);
+
+/* The last sample's clipped readings (acs_settings.h: the sensor ranges): 1 gyro +
+ * 2 accelerometer + 4 magnetometer; 0 without a range, and for a missing sample. */
+int acs_get_clipped(const acs_state *s);
 
 /* Attitude: quaternion (w, x, y, z), body->ENU. */
 void acs_get_quat(const acs_state *s, float q[4]);

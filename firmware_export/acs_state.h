@@ -1,8 +1,8 @@
 /*
  * acs_state.h - the filter state: the one C description of it.
  *
- * Mirrors acs_jax.filter.core.State (same names, same units), plus the settings and the
- * caches of the values that depend on dt only. The host binding's ctypes copy
+ * Mirrors acs_jax.filter.state.State field for field (its flat names, state.flat_names(),
+ * same units), plus the settings and the caches of the values that depend on dt only. The host binding's ctypes copy
  * (acs_jax.export.host.StateStruct) is checked field by field (name, offset, size)
  * against this struct by tests/test_firmware_export.py, and its size at every CFilter load.
  *
@@ -30,6 +30,9 @@ typedef struct {
     float acc_earth_rate[3]; /* its derivative (2nd-order low-pass state), m/s^3 */
     float mag_norm_ref;  /* reference field norm, uT */
     float mag_dip_ref;   /* reference sin(dip) */
+    float mag_cand_norm; /* candidate (recent) field norm, uT (0: not yet set) */
+    float mag_cand_dip;  /* candidate sin(dip) */
+    float mag_new_t;     /* time the field has been disturbed and steady, s */
     float t;             /* time since start, s */
     float align_acc[3];  /* alignment sums */
     float align_mag[3];
@@ -42,8 +45,18 @@ typedef struct {
     float acc_sum[3];    /* sum of acc since the last correction, m/s^2 */
     float acc_x[3];      /* sum of phi x acc since the last correction */
     float rest_acc;      /* accelerometer factor of the rest weight at the last correction */
+    float acc_gate;      /* the last correction's R multipliers - 1 (diagnostics): tilt, [0, 1] */
+    float mag_gate;      /* heading, [0, 2] */
     unsigned long correct_every; /* settings (acs_settings.h), fixed at init */
+    float gyr_clip_thr;  /* clipping thresholds ACS_CLIP_FRACTION * range (0: no range) */
+    float acc_clip_thr;
+    float mag_clip_thr;
+    float gyr_clip_k;    /* ACS_GYR_CLIP_STD * gyr_range, rad/s */
     unsigned char use_mag;
+    unsigned char clip_on;  /* any range set */
+    unsigned char acc_clip; /* 1: an accelerometer sample of the interval was clipped */
+    unsigned char gyr_clip; /* 1: a gyro sample of the interval was clipped */
+    unsigned char clipped;  /* the last sample's readings: 1 gyro + 2 accelerometer + 4 magnetometer */
     unsigned char aligned;
     unsigned char started;
     unsigned char cache_ok;

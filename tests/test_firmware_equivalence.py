@@ -111,7 +111,15 @@ def test_firmware_run_cli_writes_the_estimate_csv(tmp_path, params, filters):
     assert lines[0] == "t,qw,qx,qy,qz,roll_deg,pitch_deg,yaw_deg"
     d = np.loadtxt(tmp_path / "o.csv", delimiter=",", skiprows=1)
     assert d.shape == (len(t), 8)
-    assert angle_deg(d[:, 1:5], v["q_mag"]).max() <= TOL_DEG
+    # the file's own parameters and [config] (its schedule, set in Hz or in samples,
+    # resolved for the recording's rate by the C as by the JAX)
+    from acs_jax.filter import Inputs, run
+    from acs_jax.filter.files import load_filter
+
+    p_file, cfg_file = load_filter(CONFIG_DIR / "default.toml")
+    inp = Inputs(*(np.asarray(v[k], np.float32) for k in ("gyr", "acc", "mag", "temp", "dt")), valid=np.ones(len(t), bool))
+    q_ref = np.asarray(run(p_file, cfg_file, inp).q)
+    assert angle_deg(d[:, 1:5], q_ref).max() <= TOL_DEG
     # roll/pitch/yaw columns are the quaternion's (rotation.quat_to_rpy)
     from acs_jax.rotation import quat_to_rpy
 

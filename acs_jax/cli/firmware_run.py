@@ -93,7 +93,12 @@ def run(args) -> int:
     except FirmwareBuildError as e:
         raise CLIError(str(e).replace("\n", " | ")) from None
     inp = to_inputs(rec)
-    f = CFilter(lib, use_mag=use_mag)
+    # the recording's rate for a schedule set in Hz (the header's correct_every 0): the C
+    # derives N at init as FilterConfig.for_dt does, from the median time step
+    dts = np.asarray(inp.dt, np.float64)
+    dts = dts[np.isfinite(dts) & (dts > 0)]
+    rate = 1.0 / float(np.median(dts)) if dts.size else 0.0
+    f = CFilter(lib, use_mag=use_mag, sample_rate_hz=rate)
     arrays = [np.asarray(a) for a in (inp.gyr, inp.acc, inp.mag, inp.temp, inp.dt)]
     n, chunk = rec.n, 65536
     qs = []
@@ -103,5 +108,6 @@ def run(args) -> int:
             qs.append(q)
             bar.update(q.shape[0])
     write_attitude_csv(args.out, rec.t, np.concatenate(qs))
-    print(f"{args.out}: {n} samples, {'9' if use_mag else '6'}-axis, C build {lib}", file=sys.stderr)
+    print(f"{args.out}: {n} samples, {'9' if use_mag else '6'}-axis, corrections every {f.correct_every} samples, "
+          f"C build {lib}", file=sys.stderr)
     return 0

@@ -31,6 +31,10 @@ try:  # the filter split into parts (acs_jax.filter.ops holds the shared constan
     _K = dict(TWO_PI=_ops.TWO_PI, REST_SHARPNESS=_ops.REST_SHARPNESS, GYR_MAX=_ops.GYR_MAX, ACC_MAX=_ops.ACC_MAX,
               MAG_MAX=_ops.MAG_MAX, TEMP_MIN=_ops.TEMP_MIN, TEMP_MAX=_ops.TEMP_MAX, DT_MAX=_ops.DT_MAX)
     _earth_lp_constants = _ops.earth_lp_constants
+    _K["CLIP_FRACTION"] = getattr(_ops, "CLIP_FRACTION", 0.999)
+    from acs_jax.filter import step as _step
+
+    _K["GYR_CLIP_STD"] = getattr(_step, "GYR_CLIP_STD", 10.0)
 except ImportError:  # the one-module filter (acs_jax.filter.core)
     from acs_jax.filter import core as _core
 
@@ -91,7 +95,8 @@ def _derived(params: FilterParams) -> dict:
 _USED_DIRECT = {
     "gravity", "align_settle_s", "acc_gate_threshold", "acc_gate_sharpness", "acc_gate_gain",
     "mag_norm_threshold", "mag_norm_sharpness", "mag_dip_threshold", "mag_dip_sharpness",
-    "mag_gate_gain", "mag_ref_tau", "rest_gyr_threshold", "rest_acc_threshold", "rest_hold", "bias_motion_gain",
+    "mag_gate_gain", "mag_ref_tau", "mag_innov_threshold", "mag_innov_sharpness", "mag_new_time", "mag_cand_tau",
+    "rest_gyr_threshold", "rest_acc_threshold", "rest_hold", "bias_motion_gain",
 }
 
 _DERIVED_DOC = {
@@ -132,6 +137,10 @@ def filter_constants(params: FilterParams) -> list[Constant]:
         ("TEMP_MIN", _K["TEMP_MIN"], "degC", "input saturation: lowest temperature"),
         ("TEMP_MAX", _K["TEMP_MAX"], "degC", "input saturation: highest temperature"),
         ("DT_MAX", _K["DT_MAX"], "s", "input saturation: longest time step (dt is clipped to [0, DT_MAX])"),
+        ("CLIP_FRACTION", _K.get("CLIP_FRACTION", 0.999), "-",
+         "a reading at >= this fraction of its sensor's range is clipped (ops.CLIP_FRACTION)"),
+        ("GYR_CLIP_STD", _K.get("GYR_CLIP_STD", 10.0), "-",
+         "a clipped gyro's unknown excess rate as a standard deviation, in units of its range (step.GYR_CLIP_STD)"),
     ):
         out.append(Constant(name, _f32(v), unit, doc))
     for k, (unit, doc) in _DERIVED_DOC.items():

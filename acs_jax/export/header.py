@@ -83,11 +83,21 @@ def render_header(consts: list[Constant], calib_on: bool, temp_k: int, calib_con
         "",
         "/* ---- defaults of the structural settings (acs_settings.h; acs_jax.filter.config.FilterConfig):",
         " *      run-time settings of the C, given at acs_init */",
-        f"/* correct_every [samples] = {int(config.correct_every)}: corrections on every N-th sample */",
-        f"#define ACS_DEFAULT_CORRECT_EVERY {int(config.correct_every)}UL",
+        f"/* correct_every [samples] = {int(config.correct_every or 0)}: corrections on every N-th sample "
+        "(0: derived at init from sample_rate_hz / correction_hz) */",
+        f"#define ACS_DEFAULT_CORRECT_EVERY {int(config.correct_every or 0)}UL",
         f"/* use_mag [-] = {int(bool(config.use_mag))}: 1 9-axis, 0 6-axis */",
         f"#define ACS_DEFAULT_USE_MAG {int(bool(config.use_mag))}",
+        f"/* sample_rate_hz [Hz] = {_decimal(rate_hz)}: the nominal sample rate (the schedule in time) */",
+        f"#define ACS_DEFAULT_SAMPLE_RATE_HZ {_lit(rate_hz)}",
     ]
+    for name, unit, doc in (("correction_hz", "Hz", "correction rate when correct_every is 0"),
+                            ("gyr_range", "rad/s", "gyro range per axis"), ("acc_range", "m/s^2", "accelerometer range"),
+                            ("mag_range", "uT", "magnetometer range")):
+        v = getattr(config, name, None)
+        v = 0.0 if v is None else float(v)
+        out.append(f"/* {name} [{unit}] = {_decimal(v)}: {doc} (0: none) */")
+        out.append(f"#define ACS_DEFAULT_{name.upper()} {_lit(v)}")
     out += [
         "",
         "/* ---- nominal sample rate and the alignment counts it implies (informational: the",

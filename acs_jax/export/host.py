@@ -90,10 +90,16 @@ def _ptr(a: np.ndarray | None):
 class CFilter:
     """One instance of the C filter (its state lives in a ctypes buffer).
 
-    ``use_mag`` / ``correct_every``: the C's ``acs_settings`` (None: the defaults exported
-    in the library's ``acs_params.h``, ``acs_settings_default``)."""
+    ``use_mag`` / ``correct_every`` / ``sample_rate_hz`` / ``correction_hz`` / the sensor
+    ranges: the C's ``acs_settings`` (None: the defaults exported in the library's
+    ``acs_params.h``, ``acs_settings_default``). ``correction_hz`` without
+    ``correct_every`` sets the schedule in time: the C derives N from ``sample_rate_hz``
+    at init (:attr:`correct_every` is the N it took). :attr:`clipped` is the last sample's
+    clipped code, ``run(..., return_clipped=True)`` every sample's."""
 
-    def __init__(self, lib_path: str | Path, use_mag: bool | None = None, q0=None, correct_every: int | None = None):
+    def __init__(self, lib_path: str | Path, use_mag: bool | None = None, q0=None, correct_every: int | None = None,
+                 *, sample_rate_hz: float | None = None, correction_hz: float | None = None,
+                 gyr_range: float | None = None, acc_range: float | None = None, mag_range: float | None = None):
         self.lib = ctypes.CDLL(str(lib_path))
         L = self.lib
         L.acs_state_sizeof.restype = ctypes.c_ulong
@@ -104,6 +110,10 @@ class CFilter:
         L.acs_get_quat.argtypes = [ctypes.c_void_p, _F]
         L.acs_get_rpy.argtypes = [ctypes.c_void_p, _F]
         L.acs_run.argtypes = [ctypes.c_void_p, ctypes.c_ulong, _F, _F, _F, _F, _F, _F, _F]
+        L.acs_get_clipped.restype = ctypes.c_int
+        L.acs_get_clipped.argtypes = [ctypes.c_void_p]
+        L.acs_run_clipped.argtypes = [ctypes.c_void_p, ctypes.c_ulong, _F, _F, _F, _F, _F, _F, _F,
+                                      ctypes.POINTER(ctypes.c_ubyte)]
         for name, n in (("acs_expf", 1), ("acs_atan2f", 2)):
             getattr(L, name).restype = ctypes.c_float
             getattr(L, name).argtypes = [ctypes.c_float] * n
@@ -121,9 +131,17 @@ class CFilter:
             if n != correct_every or n < 1:
                 raise ValueError(f"correct_every must be a whole number >= 1, got {correct_every!r}")
             self.settings.correct_every = n
+        elif correction_hz is not None:
+            self.settings.correct_every = 0  # the schedule in time: derived at init
+        for name, v in (("sample_rate_hz", sample_rate_hz), ("correction_hz", correction_hz),
+                        ("gyr_range", gyr_range), ("acc_range", acc_range), ("mag_range", mag_range)):
+            if v is not None:
+                if not (float(v) >= 0.0 and np.isfinite(float(v))):
+                    raise ValueError(f"{name} must be a finite number >= 0 (0: none), got {v!r}")
+                setattr(self.settings, name, float(v))
         self.use_mag = bool(self.settings.use_mag)
-        self.correct_every = int(self.settings.correct_every)
         self.reset(q0)
+        self.correct_every = int(StateStruct.from_buffer_copy(self._state.raw).correct_every)
 
     def reset(self, q0=None) -> None:
         if q0 is None:
@@ -168,8 +186,14 @@ class CFilter:
     def state_bytes(self) -> bytes:
         return bytes(self._state.raw)
 
-    def run(self, gyr, acc, mag=None, temp=None, dt=None) -> tuple[np.ndarray, np.ndarray]:
-        """Filter whole arrays (N×3, N×3, N×3 or None, N or None, N); returns (q N×4, rpy N×3)."""
+    @property
+    def clipped(self) -> int:
+        """The last sample's clipped readings: 1 gyro + 2 accelerometer + 4 magnetometer."""
+        return int(self.lib.acs_get_clipped(self._state))
+
+    def run(self, gyr, acc, mag=None, temp=None, dt=None, return_clipped: bool = False):
+        """Filter whole arrays (N×3, N×3, N×3 or None, N or None, N); returns (q N×4, rpy N×3),
+        and with ``return_clipped`` also every sample's clipped code (N, uint8)."""
         g, a = _arr(gyr), _arr(acc)
         n = g.shape[0]
         if g.shape != (n, 3) or a.shape != (n, 3) or dt is None or np.shape(dt) != (n,):
@@ -179,6 +203,11 @@ class CFilter:
         d = _arr(dt)
         q = np.empty((n, 4), np.float32)
         r = np.empty((n, 3), np.float32)
+        if return_clipped:
+            c = np.empty(n, np.uint8)
+            self.lib.acs_run_clipped(self._state, n, _ptr(g), _ptr(a), _ptr(m), _ptr(t), _ptr(d), _ptr(q), _ptr(r),
+                                     c.ctypes.data_as(ctypes.POINTER(ctypes.c_ubyte)))
+            return q, r, c
         self.lib.acs_run(self._state, n, _ptr(g), _ptr(a), _ptr(m), _ptr(t), _ptr(d), _ptr(q), _ptr(r))
         return q, r
 
@@ -191,16 +220,20 @@ class CFilter:
 
 
 def host_filter(params, calib=None, use_mag: bool | None = None, q0=None, workdir: str | Path | None = None,
-                config=None) -> CFilter:
+                config=None, rate_hz: float | None = None) -> CFilter:
     """Export ``params`` (+ ``calib``) into a cache directory, build it, return a :class:`CFilter`.
 
-    ``config`` (a :class:`~acs_jax.filter.config.FilterConfig`): its ``correct_every`` (and,
-    unless ``use_mag`` is given, its ``use_mag``) are the filter's settings; None:
+    ``config`` (a :class:`~acs_jax.filter.config.FilterConfig`): its schedule, sensor ranges
+    (and, unless ``use_mag`` is given, its ``use_mag``) are the filter's settings; None:
     :func:`acs_jax.export.firmware.resolve_config` (a ``correct_every`` in ``params``, else
-    the defaults). ``use_mag`` None: the config's (True by default)."""
+    the defaults). ``use_mag`` None: the config's (True by default). A schedule set in Hz
+    (``correct_every`` None) needs the recording's ``rate_hz``: the C derives N from it
+    at init, as :meth:`FilterConfig.for_rate` does."""
     from acs_jax.export.firmware import render_params_header
 
     cfg = resolve_config(params, config)
+    if cfg.correct_every is None and rate_hz is None:
+        raise ValueError("host_filter: the schedule is set in Hz (correction_hz); pass the recording's rate_hz")
     text = render_params_header(params, calib, config=cfg)
     key = hashlib.sha256(text.encode()).hexdigest()[:24]
     d = Path(workdir) if workdir else cache_dir() / "src" / key
@@ -209,13 +242,17 @@ def host_filter(params, calib=None, use_mag: bool | None = None, q0=None, workdi
     ):
         export_firmware(params, d, calib, config=cfg)
     return CFilter(build_host(d), use_mag=cfg.use_mag if use_mag is None else use_mag, q0=q0,
-                   correct_every=cfg.correct_every)
+                   correct_every=cfg.correct_every, sample_rate_hz=rate_hz,
+                   correction_hz=getattr(cfg, "correction_hz", None) if cfg.correct_every is None else None,
+                   **{k: getattr(cfg, k, None) or 0.0 for k in ("gyr_range", "acc_range", "mag_range")})
 
 
 class SettingsStruct(ctypes.Structure):
     """ctypes mirror of ``acs_settings`` (acs_settings.h)."""
 
-    _fields_ = [("correct_every", ctypes.c_ulong), ("use_mag", ctypes.c_int)]
+    _fields_ = [("correct_every", ctypes.c_ulong), ("use_mag", ctypes.c_int), ("sample_rate_hz", ctypes.c_float),
+                ("correction_hz", ctypes.c_float), ("gyr_range", ctypes.c_float), ("acc_range", ctypes.c_float),
+                ("mag_range", ctypes.c_float)]
 
 
 class StateStruct(ctypes.Structure):
@@ -228,12 +265,16 @@ class StateStruct(ctypes.Structure):
         ("bias", ctypes.c_float * 3), ("p_bias", ctypes.c_float), ("lp_gyr", ctypes.c_float * 3),
         ("lp_acc", ctypes.c_float * 3), ("lp_mag", ctypes.c_float * 3), ("acc_earth", ctypes.c_float * 3),
         ("acc_earth_rate", ctypes.c_float * 3),
-        ("mag_norm_ref", ctypes.c_float), ("mag_dip_ref", ctypes.c_float), ("t", ctypes.c_float),
+        ("mag_norm_ref", ctypes.c_float), ("mag_dip_ref", ctypes.c_float), ("mag_cand_norm", ctypes.c_float),
+        ("mag_cand_dip", ctypes.c_float), ("mag_new_t", ctypes.c_float), ("t", ctypes.c_float),
         ("align_acc", ctypes.c_float * 3), ("align_mag", ctypes.c_float * 3), ("align_n", ctypes.c_float),
         ("phase", ctypes.c_ulong), ("n_since", ctypes.c_ulong), ("dt_since", ctypes.c_float),
         ("phi", ctypes.c_float * 3), ("acc_sum", ctypes.c_float * 3), ("acc_x", ctypes.c_float * 3),
-        ("rest_acc", ctypes.c_float), ("correct_every", ctypes.c_ulong),
-        ("use_mag", ctypes.c_ubyte), ("aligned", ctypes.c_ubyte), ("started", ctypes.c_ubyte),
+        ("rest_acc", ctypes.c_float), ("acc_gate", ctypes.c_float), ("mag_gate", ctypes.c_float),
+        ("correct_every", ctypes.c_ulong), ("gyr_clip_thr", ctypes.c_float), ("acc_clip_thr", ctypes.c_float),
+        ("mag_clip_thr", ctypes.c_float), ("gyr_clip_k", ctypes.c_float),
+        ("use_mag", ctypes.c_ubyte), ("clip_on", ctypes.c_ubyte), ("acc_clip", ctypes.c_ubyte),
+        ("gyr_clip", ctypes.c_ubyte), ("clipped", ctypes.c_ubyte), ("aligned", ctypes.c_ubyte), ("started", ctypes.c_ubyte),
         ("cache_ok", ctypes.c_ubyte),
         ("c_key", ctypes.c_uint32), ("c_dt", ctypes.c_float), ("c_a_gyr", ctypes.c_float),
         ("c2_key", ctypes.c_uint32), ("c_a_acc", ctypes.c_float), ("c_a_mag", ctypes.c_float),

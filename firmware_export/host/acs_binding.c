@@ -44,3 +44,20 @@ unsigned long acs_long_run(acs_state *s, unsigned long n, unsigned long period, 
     }
     return bad;
 }
+
+/* acs_run, and every sample's clipped code (acs_get_clipped) into clipped_out (n) */
+void acs_run_clipped(acs_state *s, unsigned long n, const float *gyr, const float *acc, const float *mag,
+                     const float *temp, const float *dt, float *q_out, float *rpy_out, unsigned char *clipped_out);
+void acs_run_clipped(acs_state *s, unsigned long n, const float *gyr, const float *acc, const float *mag,
+                     const float *temp, const float *dt, float *q_out, float *rpy_out, unsigned char *clipped_out)
+{
+    unsigned long k;
+    for (k = 0; k < n; ++k) {
+        acs_update(s, gyr + 3 * k, acc + 3 * k, mag ? mag + 3 * k : 0, temp ? temp[k] : 25.0f, dt[k]);
+        acs_get_quat(s, q_out + 4 * k);
+        if (rpy_out) {
+            acs_get_rpy(s, rpy_out + 3 * k);
+        }
+        clipped_out[k] = (unsigned char)acs_get_clipped(s);
+    }
+}
