@@ -42,7 +42,13 @@ def test_every_config_loads(path):
         p, cfg = load_filter(path)
         # the [config] table (structure) is read as written; absent keys take the defaults
         table = read_toml(path).get("config", {})
-        assert cfg == FilterConfig(**table)
+        for key, v in table.items():
+            assert getattr(cfg, key) == v, key
+        if "correction_hz" in table and "correct_every" not in table:  # a schedule in Hz, resolved per recording
+            assert cfg.correct_every is None
+            assert cfg.for_rate(286.0).correct_every == max(1, round(286.0 / table["correction_hz"]))
+        elif "correct_every" not in table:
+            assert cfg.correct_every == FilterConfig().correct_every
         assert p.dtype == np.dtype(cfg.dtype)
         vals = p.values()
         assert set(vals) == set(FilterParams.names())
@@ -70,14 +76,20 @@ def test_every_config_loads(path):
 def test_default_toml_equals_the_documented_defaults():
     p, cfg = load_filter(CONFIG_DIR / "default.toml")
     assert p.values() == FilterParams.default().values()
-    assert cfg == FilterConfig()
+    # the default schedule is set in time (24 Hz): every 12th sample at BROAD's 286 Hz, as
+    # FilterConfig()'s correct_every, and every 2nd at 48 Hz
+    assert cfg.correct_every is None and cfg.correction_hz == 24.0
+    assert cfg.for_rate(286.0) == FilterConfig(correction_hz=24.0)
+    assert cfg.for_rate(286.0).correct_every == FilterConfig().correct_every == 12
+    assert cfg.for_rate(48.0).correct_every == 2
+    assert cfg.replace(correct_every=12, correction_hz=None) == FilterConfig()
 
 
 def test_shipped_parameter_files_keep_their_schedule():
-    # the paper's per-sample filter and the tuned sets (tuned with corrections every 12th sample)
+    # the paper's per-sample filter; the tuned sets at BROAD's 286 Hz (tuned with corrections every 12th sample)
     assert load_filter(CONFIG_DIR / "paper_nesl.toml")[1].correct_every == 1
     for name in ("tuned_broad.toml", "tuned_broad_6d.toml"):
-        assert load_filter(CONFIG_DIR / name)[1].correct_every == 12
+        assert load_filter(CONFIG_DIR / name)[1].for_rate(286.0).correct_every == 12
 
 
 def test_invalid_parameter_values_are_refused(tmp_path):
