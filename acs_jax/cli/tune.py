@@ -21,6 +21,10 @@ def register(subparsers) -> None:
     p.add_argument("--checkpoint", default=None, help="checkpoint file written every [tune] checkpoint_every steps (default: <out>.ckpt.npz)")
     p.add_argument("--resume", default=None, metavar="CKPT", help="continue from a checkpoint written by an earlier run of the same config")
     p.add_argument("--plot", default=None, metavar="DIR", help="write loss-curve and parameter-trajectory PNGs to DIR")
+    p.add_argument("--validate", nargs="+", default=None, metavar="FILE",
+                   help="validation recordings (any format acs-jax reads, with a reference) kept out of training: "
+                        "reported beside the training figures, used for early stopping and the choice of the step "
+                        "kept; a warning says when validation got worse while training")
     p.add_argument("--cv", type=int, default=0, metavar="K", help="instead of tuning once, report K-fold held-out RMSE (train on K-1 folds)")
     p.add_argument("--steps", type=int, default=None, help="override [tune] steps (and [cv] steps)")
     p.add_argument("--json", default=None, help="also write the run summary as JSON here")
@@ -46,6 +50,14 @@ def main(args: argparse.Namespace) -> int:
         cfg = replace(cfg, settings=replace(cfg.settings, steps=args.steps), cv_steps=args.steps)
     progress = None if args.quiet else (lambda **kw: tqdm(file=sys.stderr, desc="tune", **kw))
     recs = runner.load_recordings(cfg)
+    val_recs = None
+    if args.validate:
+        from acs_jax.io import load_recording
+
+        val_recs = [load_recording(f) for f in args.validate]
+        missing = [r.source or r.name for r in val_recs if r.quat_ref is None]
+        if missing:
+            raise CLIError(f"--validate {missing[0]}: no reference orientation to validate against")
     if args.cv:
         try:
             out = runner.cross_validate(cfg, args.cv, recs=recs, progress=progress)
@@ -60,7 +72,8 @@ def main(args: argparse.Namespace) -> int:
         out_path = Path(args.out) if args.out else cfg.path.parent / f"tuned_{cfg.path.stem}.toml"
         ckpt = Path(args.checkpoint) if args.checkpoint else out_path.with_suffix(".ckpt.npz")
         try:
-            trainer, res = runner.tune(cfg, recs=recs, checkpoint=ckpt, resume=args.resume, progress=progress)
+            trainer, res = runner.tune(cfg, recs=recs, checkpoint=ckpt, resume=args.resume, progress=progress,
+                                       val_recs=val_recs)
         except (ValueError, FloatingPointError) as e:
             raise CLIError(str(e)) from None
         meta = runner.save_result(out_path, cfg, trainer, res)
@@ -68,6 +81,15 @@ def main(args: argparse.Namespace) -> int:
               f"training RMSE total {meta['train_rmse_total_deg']:.3f}°, inclination {meta['train_rmse_inclination_deg']:.3f}°"
               + (f"; validation total {meta['val_rmse_total_deg']:.3f}°, inclination {meta['val_rmse_inclination_deg']:.3f}°"
                  if "val_rmse_total_deg" in meta else ""))
+        comp = 0 if cfg.settings.use_mag else 2
+        hist = [h for h in res.history if h.get("val_rmse") is not None]
+        if hist:
+            h0, hb = hist[0], min(hist, key=lambda h: h["sel"])
+            print(f"{['total', 'heading', 'inclination'][comp]} RMSE  train {res.history[0]['train_rmse'][comp]:.3f}° -> "
+                  f"{hb['train_rmse'][comp]:.3f}°   validation {h0['val_rmse'][comp]:.3f}° -> {hb['val_rmse'][comp]:.3f}° "
+                  f"(start -> kept step {hb['step']})")
+        for w in runner.validation_warnings(res, comp):
+            print(f"warning: {w}", file=sys.stderr)
         if args.plot:
             from acs_jax.tune.plot import plot_history
 

@@ -17,11 +17,12 @@ from acs_jax.tune.config import TuneConfig, resolve_recordings
 from acs_jax.tune.objective import make_data
 from acs_jax.tune.train import Trainer, TrainResult
 
-__all__ = ["load_recordings", "split", "initial_params", "build_trainer", "tune", "cross_validate", "save_result"]
+__all__ = ["load_recordings", "split", "initial_params", "filter_config", "build_trainer", "tune", "cross_validate",
+           "save_result", "validation_warnings"]
 
 
 def load_recordings(cfg: TuneConfig) -> list[Recording]:
-    """The recordings a config names (BROAD / npz files, or simulated)."""
+    """The recordings a config names (files in any format :func:`acs_jax.io.load_recording` reads, or simulated)."""
     if cfg.loader == "sim":
         from acs_jax.tune.simdata import simulate_recordings
 
@@ -30,12 +31,9 @@ def load_recordings(cfg: TuneConfig) -> list[Recording]:
         paths = resolve_recordings(cfg.recordings, cfg.path)
         if not paths:
             raise RecordingError(f"{cfg.path}: [data] recordings {list(cfg.recordings)} match no file")
-        if cfg.loader == "broad":
-            from acs_jax.io.broad import load_broad as load
-        elif cfg.loader == "npz":
-            from acs_jax.io.npz import load_npz as load
-        else:
-            raise RecordingError(f"{cfg.path}: [data] loader must be broad, npz or sim, got {cfg.loader!r}")
+        if cfg.loader not in ("broad", "npz", "auto"):
+            raise RecordingError(f"{cfg.path}: [data] loader must be auto, broad, npz or sim, got {cfg.loader!r}")
+        from acs_jax.io import load_recording as load  # every format acs-jax reads
         recs = [load(p) for p in paths]
     if cfg.max_samples > 0 or cfg.skip_samples > 0:
         stop = None if cfg.max_samples <= 0 else cfg.skip_samples + cfg.max_samples
@@ -63,20 +61,48 @@ def filter_config(cfg: TuneConfig) -> FilterConfig:
     return c.replace(use_mag=bool(cfg.settings.use_mag))
 
 
-def build_trainer(cfg: TuneConfig, recs: list[Recording], train_idx, val_idx, settings=None) -> Trainer:
+def build_trainer(cfg: TuneConfig, recs: list[Recording], train_idx, val_idx, settings=None,
+                  val_recs: list[Recording] | None = None) -> Trainer:
+    """A :class:`Trainer` on ``recs[train_idx]``, validated on ``recs[val_idx]`` plus ``val_recs``."""
     s = cfg.settings if settings is None else settings
-    length = max(r.n for r in recs)
+    val = [recs[i] for i in val_idx] + list(val_recs or [])
+    length = max(r.n for r in [*recs, *val])
     tr = make_data([recs[i] for i in train_idx], s.seg_len, length=length)
-    va = make_data([recs[i] for i in val_idx], s.seg_len, length=length) if len(val_idx) else None
-    return Trainer(initial_params(cfg), None, cfg.free, tr, va, cfg.loss, s, config=filter_config(cfg))
+    va = make_data(val, s.seg_len, length=length) if val else None
+    config = filter_config(cfg).for_dt(np.concatenate([np.asarray(recs[i].dt) for i in train_idx]))
+    return Trainer(initial_params(cfg), None, cfg.free, tr, va, cfg.loss, s, config=config)
 
 
-def tune(cfg: TuneConfig, recs=None, checkpoint=None, resume=None, progress=None, stop_at=None):
-    """Fit on the config's training split; returns (trainer, result)."""
+def tune(cfg: TuneConfig, recs=None, checkpoint=None, resume=None, progress=None, stop_at=None, val_recs=None):
+    """Fit on the config's training split (validated on its validation split and on
+    ``val_recs``: recordings the tuning never trains on); returns (trainer, result)."""
     recs = load_recordings(cfg) if recs is None else recs
+    if val_recs and not cfg.settings.use_mag:
+        val_recs = [r.without_mag() for r in val_recs]
     tr, va = split(len(recs), cfg.val_fraction, cfg.settings.seed)
-    trainer = build_trainer(cfg, recs, tr, va)
+    trainer = build_trainer(cfg, recs, tr, va, val_recs=val_recs)
     return trainer, trainer.fit(checkpoint=checkpoint, resume=resume, progress=progress, stop_at=stop_at)
+
+
+def validation_warnings(res: TrainResult, component: int) -> list[str]:
+    """Lines warning that validation got worse while training (``component``: 0 total, 2 inclination)."""
+    hist = [h for h in res.history if h.get("val_rmse") is not None]
+    if not hist:
+        return []
+    out = []
+    v0 = hist[0]["val_rmse"][component]
+    best = min(hist, key=lambda h: h["sel"])
+    last = hist[-1]["val_rmse"][component]
+    name = ["total", "heading", "inclination"][component]
+    if last > v0 + 1e-6:
+        out.append(f"validation {name} RMSE got worse while training: {v0:.3f}° at the start, {last:.3f}° at step "
+                   f"{hist[-1]['step']} (the file keeps step {best['step']}: {best['val_rmse'][component]:.3f}°)")
+    if res.stopped_early:
+        out.append(f"stopped early: validation did not improve for [tune] patience evaluations after step {best['step']}")
+    if best["step"] == 0:
+        out.append("no step improved the validation set: the start values are kept (tuning does not generalise here; "
+                   "consider more varied training data or a larger [tune] prior_weight)")
+    return out
 
 
 def cross_validate(cfg: TuneConfig, k: int, recs=None, progress=None) -> dict:
@@ -121,6 +147,7 @@ def save_result(path, cfg: TuneConfig, trainer: Trainer, res: TrainResult, extra
         "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "mode": "9D" if cfg.settings.use_mag else "6D",
         "free": list(cfg.free.filter),
+        "prior_weight": float(trainer.s.prior_weight),
         "steps_done": res.steps_done,
         "best_step": res.best_step,
         "seconds": round(res.seconds, 1),

@@ -52,6 +52,7 @@ class TrainSettings:
     patience: int = 5
     checkpoint_every: int = 10
     use_mag: bool = True
+    prior_weight: float = 0.0  # λ of the regularisation towards the start values: λ Σ (θ − θ₀)² over the free raw values
 
 
 @dataclass
@@ -89,11 +90,23 @@ def _optimizer(lr: float, clip: float, lr_final: float = 1.0, steps: int = 1):
 
 # Module-level jitted functions (static: the hashable settings), so every Trainer with the
 # same settings and shapes shares one compilation (resumed runs, CV folds, tests).
-@partial(jax.jit, static_argnames=("free", "spec", "config", "chunk", "opt"))
-def _train_step(theta, opt_state, idx, starts, w, params, calib, seg, free, spec, config, chunk, opt):
+def prior_penalty(theta, theta0, weight: float):
+    """``λ Σ (θ − θ₀)²`` over the free raw values (log of a positive parameter, logit of a
+    bounded one: a relative change costs the same at any scale) — a pull towards the prior
+    (the start values) that keeps what the data does not ask for where it was."""
+    if weight == 0.0:
+        return 0.0
+    d = jax.tree.map(lambda a, b: jnp.sum((a - b) ** 2), theta, theta0)
+    return weight * sum(jax.tree.leaves(d))
+
+
+@partial(jax.jit, static_argnames=("free", "spec", "config", "chunk", "opt", "prior_weight"))
+def _train_step(theta, opt_state, idx, starts, w, params, calib, seg, free, spec, config, chunk, opt, theta0,
+                prior_weight):
     def loss_fn(th):
         p, c = free.merge(th, params, calib)
-        return segment_loss(p, config, c, seg, idx, starts, spec, chunk, w)
+        loss, aux = segment_loss(p, config, c, seg, idx, starts, spec, chunk, w)
+        return loss + prior_penalty(th, theta0, prior_weight), aux
 
     (loss, (per, finals)), g = jax.value_and_grad(loss_fn, has_aux=True)(theta)
     upd, opt_state = _optimizer(*opt).update(g, opt_state, theta)
@@ -137,8 +150,10 @@ class Trainer:
         nb = self.n_rec if s.batch_recordings <= 0 else min(s.batch_recordings, self.n_rec)
         self.n_batch_rec = nb
         self.n_batch_seg = nb * self.n_seg if s.segments_per_step <= 0 else min(s.segments_per_step, nb * self.n_seg)
+        theta0 = free.theta(params, calib)
         self._train_step = lambda theta, opt_state, idx, starts, w: _train_step(
-            theta, opt_state, idx, starts, w, params, calib, self.seg, free, spec, config, s.chunk, self._opt_args)
+            theta, opt_state, idx, starts, w, params, calib, self.seg, free, spec, config, s.chunk, self._opt_args,
+            theta0, float(s.prior_weight))
         self._exact = lambda theta, data: _exact(theta, _anon(data), params, calib, free, s.seg_len, config)
 
     # ------------------------------------------------------------------ pieces
