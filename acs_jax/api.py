@@ -193,7 +193,7 @@ class FilterSource:
                 except (ValueError, KeyError, TypeError) as e:
                     raise SourceError("params", p, str(e.args[0] if e.args else e)) from None
             else:
-                params, file_cfg = p, FilterConfig()
+                params, file_cfg = p, FilterConfig.shipped()
             cfg = file_cfg if cfg is None else cfg
             calib = self.calib_spec
             if self._is_path(calib):
@@ -220,12 +220,13 @@ class FilterSource:
                 import tomllib
 
                 try:
-                    table = tomllib.loads(Path(self.params_spec).read_text()).get("config", {})
-                    cfg = FC.from_toml_table(table if isinstance(table, dict) else {}, source=str(self.params_spec))
+                    table = tomllib.loads(Path(self.params_spec).read_text()).get("config")
+                    cfg = (FC.shipped() if not isinstance(table, dict)
+                           else FC.from_toml_table(table, source=str(self.params_spec)))
                 except (OSError, ValueError, TypeError):
                     return False, None  # the loader reports it
             else:
-                cfg = FC()
+                cfg = FC.shipped()
         if getattr(cfg, "correct_every", 1) is not None:
             return False, None
         return True, (None if dt_med is None else cfg.for_rate(1.0 / dt_med).correct_every)

@@ -65,7 +65,51 @@ def register(subparsers) -> None:
     p.add_argument("--out", metavar="OUT", required=True,
                    help="output file: .csv (header above) or .mcap (the input log plus an attitude topic)")
     add_backend_option(p)
+    for key, unit in (("gyr", "rad/s"), ("acc", "m/s^2"), ("mag", "uT")):
+        p.add_argument(f"--{key}-range", type=float, default=None, metavar=unit.upper().replace("/", "_").replace("^", ""),
+                       help=f"the {key} sensor's measurement range per axis ({unit}): readings at it are clipped, "
+                            "flagged in a 'clipped' output column and distrusted by the filter (default: the "
+                            "file's [config], else detected from the recording: a full-scale value repeated)")
     p.set_defaults(func=main)
+
+
+def sensor_ranges(args, rec, src):
+    """``(src, clipped codes or None)``: the sensor ranges from ``--*-range``, else the
+    parameter file's ``[config]``, else detected from the recording (:mod:`acs_jax.io.clipping`);
+    with any, the filter runs with them in its config and each clipped sensor gets a warning."""
+    import tomllib
+
+    from acs_jax.api import FilterSource, _config_class
+    from acs_jax.io.clipping import clip_codes, clip_counts, detect_ranges
+
+    FC = _config_class()
+    cfg = src.config_spec
+    if cfg is None:
+        table = None
+        if FilterSource._is_path(src.params_spec):
+            try:
+                table = tomllib.loads(open(src.params_spec, encoding="utf-8").read()).get("config")
+            except (OSError, ValueError):
+                table = None  # the loader reports it
+        cfg = FC.from_toml_table(table, source=str(src.params_spec)) if isinstance(table, dict) else FC.shipped()
+    given = {k: getattr(args, k, None) for k in ("gyr_range", "acc_range", "mag_range")}
+    ranges = {k: (given[k] if given[k] is not None else getattr(cfg, k)) for k in given}
+    detected = {k: v for k, v in detect_ranges(rec).items() if ranges.get(k) is None}
+    ranges.update(detected)
+    ranges = {k: v for k, v in ranges.items() if v is not None}
+    if not ranges:
+        return src, None
+    codes = clip_codes(rec, ranges)
+    names = {"gyro": "gyr_range", "accelerometer": "acc_range", "magnetometer": "mag_range"}
+    for sensor, n in clip_counts(codes).items():
+        key = names[sensor]
+        if n:
+            how = "detected (a full-scale value repeated)" if key in detected else "given"
+            note(f"warning: {rec.source or rec.name}: {sensor} clipped on {n} samples at ±{ranges[key]:g} "
+                 f"({how}); the filter distrusts those readings, the 'clipped' column flags them")
+    if all(getattr(cfg, k) == v for k, v in ranges.items()):
+        return src, codes
+    return FilterSource(src.params_spec, cfg.replace(**ranges), src.calib_spec), codes
 
 
 def estimate_quat(rec, src, calib=None, use_mag: bool = True, backend: str = "auto", info: dict | None = None):
@@ -92,14 +136,19 @@ class AttitudeTable:
     block when sliced (``table[a:b]`` → (k, 8) float64), so a long recording never holds the
     whole table; ``np.asarray(table)`` gives all of it."""
 
-    def __init__(self, t, q_enu, frame: str = "enu"):
+    def __init__(self, t, q_enu, frame: str = "enu", clipped=None):
         self.t, self.q, self.frame = np.asarray(t, np.float64), np.asarray(q_enu), frame
+        self.clipped = None if clipped is None else np.asarray(clipped)
         if self.q.shape != (self.t.shape[0], 4):
             raise ValueError(f"attitude table: {self.q.shape[0]} quaternions for {self.t.shape[0]} time stamps")
 
     @property
     def shape(self):
-        return (self.t.shape[0], 8)
+        return (self.t.shape[0], 8 if self.clipped is None else 9)
+
+    @property
+    def header(self) -> str:
+        return HEADER if self.clipped is None else HEADER + ",clipped"
 
     def __len__(self):
         return self.t.shape[0]
@@ -108,18 +157,21 @@ class AttitudeTable:
         from acs_jax.api import attitude_in_frame
 
         q, rpy = attitude_in_frame(self.q[s], self.frame)
-        return np.concatenate([self.t[s][:, None], q.astype(np.float64), np.rad2deg(rpy.astype(np.float64))], axis=1)
+        cols = [self.t[s][:, None], q.astype(np.float64), np.rad2deg(rpy.astype(np.float64))]
+        if self.clipped is not None:
+            cols.append(self.clipped[s].astype(np.float64)[:, None])
+        return np.concatenate(cols, axis=1)
 
     def __array__(self, dtype=None, copy=None):
         a = self[:]
         return a if dtype is None else a.astype(dtype)
 
 
-def attitude_table(t, q_enu, frame: str = "enu") -> AttitudeTable:
+def attitude_table(t, q_enu, frame: str = "enu", clipped=None) -> AttitudeTable:
     """Rows ``t, qw, qx, qy, qz, roll_deg, pitch_deg, yaw_deg`` (N, 8) in ``frame``
     (:func:`acs_jax.io.quat_np.enu_to_ned`, :func:`acs_jax.io.quat_np.to_rpy`), as an
     :class:`AttitudeTable` (sliced block by block by the writer)."""
-    return AttitudeTable(t, q_enu, frame)
+    return AttitudeTable(t, q_enu, frame, clipped)
 
 
 def _format_rows(rows: np.ndarray) -> str:
@@ -136,7 +188,7 @@ def write_attitude_csv(path, table, block: int = 16384) -> None:
     from acs_jax.atomic import atomic_write
 
     with atomic_write(path) as f:
-        f.write(HEADER + "\n")
+        f.write(getattr(table, "header", HEADER) + "\n")
         for s in range(0, table.shape[0], block):
             f.write(_format_rows(np.asarray(table[s:s + block], np.float64)))
 
@@ -164,6 +216,7 @@ def main(args) -> int:
     if use_mag and not rec.has_mag:
         note(f"{rec.source or rec.name}: no magnetometer; running 6-axis (roll/pitch absolute, yaw from the gyro)")
         use_mag = False
+    src, clipped = sensor_ranges(args, rec, src)
     pieces = gap_segments(rec, args)  # [rec], or the pieces between time-stamp gaps (--on-gap split)
     info: dict = {}
     q = np.concatenate([estimate_quat(r, src, None, use_mag, args.backend, info) for r in pieces])
@@ -173,6 +226,6 @@ def main(args) -> int:
     if mcap_io is not None:
         mcap_io.write_estimate_mcap(args.input, out, rec, q, args.frame)
     else:
-        write_attitude_csv(out, attitude_table(rec.t, q, args.frame))
+        write_attitude_csv(out, attitude_table(rec.t, q, args.frame, clipped))
     note(f"{out}: {rec.n} samples, frame {args.frame.upper()}, {'9' if use_mag else '6'}-axis")
     return 0

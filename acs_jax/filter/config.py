@@ -85,6 +85,13 @@ class FilterConfig:
         if self.dtype not in ("float32", "float64"):
             raise ValueError(f"[config] dtype must be \"float32\" or \"float64\", got {self.dtype!r}")
 
+    @classmethod
+    def shipped(cls) -> "FilterConfig":
+        """The shipped default (``configs/default.toml``): corrections at 24 Hz at any sample
+        rate (``FilterConfig()`` itself keeps ``correct_every = 12``, the same schedule at
+        BROAD's 286 Hz, for code that scans without a recording's rate at hand)."""
+        return cls(correct_every=None, correction_hz=24.0)
+
     def replace(self, **changes) -> "FilterConfig":
         return dataclasses.replace(self, **changes)
 

@@ -139,10 +139,11 @@ class HeadingResult(eqx.Module):
 
 
 def heading_update(p: FilterParams, state: State, rot: Float[Array, "3 3"], mag: Float[Array, "3"], tilt: TiltResult,
-                   cc, p_yaw, dt_c, skip=None) -> HeadingResult:
+                   cc, p_yaw, dt_c, skip=None, trust_compass=None) -> HeadingResult:
     """Heading Kalman update with disturbance gating and a new-field time-out (module
     docstring); ``skip`` (traced bool or None) sets the gain to 0 and keeps the references
-    (a clipped magnetometer)."""
+    (a clipped magnetometer); ``trust_compass`` (traced bool or None) turns the innovation gate
+    off (a clipped gyro in the interval)."""
     m_e = tilt_vec(tilt.tx, tilt.ty, mv(rot, mag))
     delta_y = m_e[0] / jnp.sqrt(m_e[0] * m_e[0] + m_e[1] * m_e[1] + 1e-12)
     m_norm = norm3(mag)
@@ -165,6 +166,8 @@ def heading_update(p: FilterParams, state: State, rot: Float[Array, "3 3"], mag:
     # heading innovation beyond 3 σ of the heading estimate: a field turned in the horizontal
     # plane (norm and dip unchanged) disagrees with the gyro-propagated heading
     g_i = smooth_step(p.mag_innov_sharpness * (jnp.abs(delta_y) - p.mag_innov_threshold - 3.0 * jnp.sqrt(p_yaw)))
+    if trust_compass is not None:  # after a clipped gyro the propagated heading is the suspect one
+        g_i = jnp.where(trust_compass, 0.0, g_i)
     # new-field time-out: while the field is disturbed but steady (the candidate, a short
     # low-pass of norm and dip, agrees with the reading) the timer runs; past mag_new_time the
     # field is accepted (gates released, references set to the candidate)
@@ -220,7 +223,7 @@ def correct(p: FilterParams, state: State, prop: Propagated, m: Measured, use_ma
     restart = (prop.since.gyr_clip > 0) if gyr_clip_known else None
     tilt = tilt_update(p, state, rot, m.acc, cc, state.att.p_tilt + gq, skip_t, restart)
     if use_mag:
-        head = heading_update(p, state, rot, m.mag, tilt, cc, state.att.p_yaw + gq, dt_c, mag_clip)
+        head = heading_update(p, state, rot, m.mag, tilt, cc, state.att.p_yaw + gq, dt_c, mag_clip, restart)
         tz, p_yaw, refs, mag_gate = head.tz, head.p_yaw, head.refs, head.gate
     else:
         tz = jnp.zeros_like(tilt.tx)

@@ -47,11 +47,11 @@ def load_filter(path: str | Path | None = None, dtype=None):
     from acs_jax.filter.config import FilterConfig
     from acs_jax.filter.params import FilterParams
 
-    if path is None:
-        cfg = FilterConfig()
-        return FilterParams.default(jnp.float32 if dtype is None else dtype), cfg
+    if path is None:  # the shipped defaults (configs/default.toml): the schedule set in Hz
+        return FilterParams.default(jnp.float32 if dtype is None else dtype), FilterConfig.shipped()
     d = _param_tables(path)
-    cfg = FilterConfig.from_toml_table(d.get("config", {}), source=str(path))
+    # a file without [config] runs the shipped structure (the schedule set in Hz)
+    cfg = FilterConfig.from_toml_table(d["config"], source=str(path)) if "config" in d else FilterConfig.shipped()
     dtype = cfg.jnp_dtype if dtype is None else dtype
     return FilterParams.from_toml_table(d["filter"], dtype=dtype, source=str(path)), cfg
 
@@ -66,8 +66,9 @@ def load_filter_config(path: str | Path | None = None):
     from acs_jax.filter.config import FilterConfig
 
     if path is None:
-        return FilterConfig()
-    return FilterConfig.from_toml_table(_param_tables(path).get("config", {}), source=str(path))
+        return FilterConfig.shipped()
+    d = _param_tables(path)
+    return FilterConfig.from_toml_table(d["config"], source=str(path)) if "config" in d else FilterConfig.shipped()
 
 
 def save_filter_params(path: str | Path, params, extra_tables: dict | None = None, header: str = "",

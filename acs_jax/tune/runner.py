@@ -57,7 +57,7 @@ def initial_params(cfg: TuneConfig) -> FilterParams:
 
 def filter_config(cfg: TuneConfig) -> FilterConfig:
     """The structure tuned for: the start file's ``[config]`` (default if none), 9D/6D from ``[tune] use_mag``."""
-    c = load_filter(cfg.init_file)[1] if cfg.init_file is not None else FilterConfig()
+    c = load_filter(cfg.init_file)[1] if cfg.init_file is not None else FilterConfig.shipped()
     return c.replace(use_mag=bool(cfg.settings.use_mag))
 
 
