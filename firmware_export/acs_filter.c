@@ -122,19 +122,6 @@ static float clip_thr(float range, float max)
     return thr <= max ? thr : INFINITY;
 }
 
-static int over3(const float x[3], float thr)
-{
-    return fabsf(x[0]) >= thr || fabsf(x[1]) >= thr || fabsf(x[2]) >= thr;
-}
-
-/* the sample's clipped readings, 1 gyro + 2 accelerometer + 4 magnetometer (finite
- * inputs: the NaN rule has passed) */
-static unsigned char clip_code(const acs_state *s, const float g[3], const float a[3], const float *m)
-{
-    return (unsigned char)(over3(g, s->gyr_clip_thr) + 2 * over3(a, s->acc_clip_thr)
-                           + (m ? 4 * over3(m, s->mag_clip_thr) : 0));
-}
-
 static void reset(acs_state *s, const acs_settings *settings)
 {
     acs_settings d;
@@ -239,26 +226,11 @@ void acs_update(acs_state *s, const float gyr[3], const float acc[3], const floa
         s->clipped = 0;
         return;
     }
-    if (s->clip_on) { /* a sensor range is set (acs_settings.h): clipped readings */
-        const unsigned char c = clip_code(s, gyr, a, mag);
-        s->clipped = c;
-        if (c & 1u) { /* a clipped gyro: its rate beyond the range is unknown (step.py) */
-            float v = s->gyr_clip_k * s->c_dt;
-            v = v * v;
-            s->p_tilt = s->p_tilt + v;
-            s->p_yaw = s->p_yaw + v;
-        }
-    }
-
     s->t = first ? 0.0f : s->t + s->c_dt;
     s->started = 1;
     if (s->aligned) {
         acs_propagation p;
         acs_propagate(s, g, a, &p);
-        if (s->clipped) { /* the interval's clipped flags (never set without a range) */
-            s->gyr_clip = (unsigned char)(s->gyr_clip | (s->clipped & 1u));
-            s->acc_clip = (unsigned char)(s->acc_clip | ((s->clipped >> 1) & 1u));
-        }
         if (!wrap) { /* between corrections: the propagation, renormalised */
             if (first) { /* a start from q0: the first sample initialises the low-passes */
                 acs_inputs_slow(s, a, mag, use_mag, temp, p.dt_c, 1, ac, mc);

@@ -143,6 +143,19 @@ static void update_cache(acs_state *s, uint32_t key, float dt_raw)
     s->cache_ok = 1;
 }
 
+static int over3(const float x[3], float thr)
+{
+    return fabsf(x[0]) >= thr || fabsf(x[1]) >= thr || fabsf(x[2]) >= thr;
+}
+
+/* the sample's clipped readings, 1 gyro + 2 accelerometer + 4 magnetometer (finite
+ * inputs: the NaN rule has passed) */
+static unsigned char clip_code(const acs_state *restrict s, const float g[3], const float a[3], const float *m)
+{
+    return (unsigned char)(over3(g, s->gyr_clip_thr) + 2 * over3(a, s->acc_clip_thr)
+                           + (m ? 4 * over3(m, s->mag_clip_thr) : 0));
+}
+
 const float *acs_inputs_fast(acs_state *restrict s, const float gyr[3], const float acc[3], const float *mag,
                              float *temp, float dt, int first, float g[restrict 3], float abuf[3])
 {
@@ -192,6 +205,23 @@ const float *acs_inputs_fast(acs_state *restrict s, const float gyr[3], const fl
     g[1] = s->lp_gyr[1];
     g[2] = s->lp_gyr[2];
 #endif
+    /* ---- clipped readings (only with a sensor range: acs_settings.h; last, so that no
+     * load above waits on its stores) */
+    if (s->clip_on) {
+        const unsigned char c = clip_code(s, gi, ai, mag);
+        s->clipped = c;
+        if (c & 1u) { /* a clipped gyro: its rate beyond the range is unknown (step.py) */
+            float v = s->gyr_clip_k * s->c_dt;
+            v = v * v;
+            s->p_tilt = s->p_tilt + v;
+            s->p_yaw = s->p_yaw + v;
+        }
+        /* the interval's flags (read by the next correction; while aligning they are
+         * unused, and cleared when the alignment ends, as the JAX never sets them then) */
+        s->gyr_clip = (unsigned char)(s->gyr_clip | (c & 1u));
+        s->acc_clip = (unsigned char)(s->acc_clip | ((c >> 1) & 1u));
+    }
+
     return ai;
 }
 
