@@ -10,7 +10,6 @@ import pytest
 from acs_jax.cli.main import main
 from acs_jax.config import read_toml
 from acs_jax.filter.files import load_filter, load_filter_params
-from acs_jax.filter.config import FilterConfig
 from acs_jax.io.npz import save_npz
 from acs_jax.tune import runner
 from acs_jax.tune.config import load_tune_config
@@ -62,8 +61,13 @@ def test_tune_cli_improves_and_resume_matches(cfg_path, tmp_path):
     assert meta["steps_done"] == 6 and meta["mode"] == "6D"
     p = load_filter_params(out_a)
     assert abs(p.values()["acc_noise"] - 0.2) > 1e-3  # moved from its start value
-    # the structure it was tuned for: default.toml's [config], 6-axis from [tune] use_mag = false
-    assert load_filter(out_a)[1] == FilterConfig(correct_every=12, use_mag=False)
+    # the structure it was tuned for: default.toml's schedule (at the recordings' 100 Hz), 6-axis
+    # from [tune] use_mag = false
+    from acs_jax.config import CONFIG_DIR
+
+    tuned, start = load_filter(out_a)[1], load_filter(CONFIG_DIR / "default.toml")[1]
+    assert tuned.use_mag is False and tuned.dtype == start.dtype
+    assert tuned.for_rate(100.0).correct_every == start.for_rate(100.0).correct_every
     import json
 
     hist = json.loads((tmp_path / "a.json").read_text())["history"]
