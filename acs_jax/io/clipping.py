@@ -4,7 +4,8 @@ A MEMS sensor that saturates reports its full-scale value, exactly and repeatedl
 signal hardly ever repeats its own extreme. So for each triad (gyro, accelerometer,
 magnetometer) the largest magnitude on any axis, ``m = max |x|``, is taken as the range
 when at least ``min_count`` readings (and ``min_fraction`` of the samples) sit within
-``rel_tol`` of ``±m``. A reading at ≥ 99.9 % of a range is *clipped*
+``rel_tol`` of ``±m``, in at least two separate runs (a held reading repeats its extreme
+in one run only; a single long saturation is missed: give the range then). A reading at ≥ 99.9 % of a range is *clipped*
 (:data:`acs_jax.filter.ops.CLIP_FRACTION`, the filter's own rule): the filter then stops
 trusting it (see :class:`acs_jax.filter.config.FilterConfig`), and ``acs-jax estimate``
 writes the flags in a ``clipped`` column (1 gyro + 2 accelerometer + 4 magnetometer).
@@ -21,8 +22,10 @@ CLIP_FRACTION = 0.999  # the same rule as acs_jax.filter.ops.CLIP_FRACTION
 
 
 def detect_range(x: np.ndarray | None, min_count: int = 3, min_fraction: float = 1e-4,
-                 rel_tol: float = 1e-6) -> float | None:
-    """The full-scale value a triad ``x`` (N, 3) saturates at, or None when it does not."""
+                 rel_tol: float = 1e-6, min_episodes: int = 2) -> float | None:
+    """The full-scale value a triad ``x`` (N, 3) saturates at, or None when it does not.
+    The extreme must be visited in ``min_episodes`` separate runs: a sensor that holds its
+    last reading between slower updates repeats its extreme once, in one run."""
     if x is None:
         return None
     a = np.abs(np.asarray(x, np.float64))
@@ -32,9 +35,10 @@ def detect_range(x: np.ndarray | None, min_count: int = 3, min_fraction: float =
     m = float(a.max())
     if m <= 0:
         return None
-    at = a >= m * (1.0 - rel_tol)
-    n_at = int(at.any(axis=1).sum())
-    if n_at >= max(min_count, int(np.ceil(min_fraction * a.shape[0]))):
+    at = (a >= m * (1.0 - rel_tol)).any(axis=1)
+    n_at = int(at.sum())
+    episodes = int(np.sum(at[1:] & ~at[:-1]) + at[0])  # separate visits of the extreme
+    if n_at >= max(min_count, int(np.ceil(min_fraction * a.shape[0]))) and episodes >= min_episodes:
         return m
     return None
 
