@@ -85,6 +85,7 @@ def main(argv=None):
     compare("madgwick beta (9D)", mw_loss, [np.log(0.1)], [np.linspace(np.log(0.002), np.log(1.0), a.grid1)], 8)
 
     base, config = load_filter(None)  # 9D, the default schedule
+    config = config.for_dt(recs[0].dt)  # a schedule set in Hz, resolved for the trials' rate
 
     def our_loss(raw):
         r = dict(base.raw)
