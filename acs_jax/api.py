@@ -451,6 +451,41 @@ def _run_jax(src, gyr, acc, mag, temp, dt, use_mag, chunk: int = JAX_CHUNK):
     return q, cfg.use_mag
 
 
+MIN_CORRECTION_HZ = 10.0  # below this correction rate a warning says so (BROAD decimated to 48 Hz: N = 12 doubled the error)
+
+
+def schedule_warning(src: FilterSource, dt) -> str | None:
+    """A warning line when the schedule gives fewer than :data:`MIN_CORRECTION_HZ` corrections
+    per second at the recording's rate (a ``correct_every`` in samples chosen for another rate)."""
+    dt_med = _median_dt(dt)
+    if dt_med is None:
+        return None
+    FC = _config_class()
+    cfg = src.config_spec
+    if cfg is None:
+        table = None
+        if FilterSource._is_path(src.params_spec):
+            import tomllib
+
+            try:
+                table = tomllib.loads(Path(src.params_spec).read_text()).get("config")
+            except (OSError, ValueError):
+                return None  # the loader reports it
+        elif src.params_spec is not None:
+            return None
+        try:
+            cfg = FC.from_toml_table(table) if isinstance(table, dict) else FC.shipped()
+        except ValueError:
+            return None
+    rate = 1.0 / dt_med
+    n = cfg.for_rate(rate).correct_every
+    if rate / n < MIN_CORRECTION_HZ:
+        return (f"warning: the schedule corrects at {rate / n:.3g} Hz (correct_every = {n} at {rate:.4g} Hz); "
+                f"below {MIN_CORRECTION_HZ:g} Hz the filter loses accuracy: set [config] correction_hz (e.g. 24) "
+                "for a schedule in time, or a smaller correct_every")
+    return None
+
+
 def filter_quaternions(src: FilterSource, gyr, acc, mag=None, temp=None, dt=None, *, use_mag: bool = True,
                        backend: str = "auto", notes=None) -> tuple[np.ndarray, bool, str]:
     """Body→ENU quaternions (N, 4) of the filter over arrays in SI units (``dt`` (N,) the
@@ -458,6 +493,10 @@ def filter_quaternions(src: FilterSource, gyr, acc, mag=None, temp=None, dt=None
     ``use_mag`` False (or ``mag`` None) runs 6-axis; a ``[config] use_mag = false`` does too."""
     b = choose_backend(backend)
     use_mag = bool(use_mag and mag is not None)
+    if notes is not None:
+        w = schedule_warning(src, dt)
+        if w:
+            notes(w)
     if b == "c":
         try:
             q, used = _run_c(src, gyr, acc, mag, temp, dt, use_mag)
