@@ -70,6 +70,14 @@ def test_header_constants_are_the_jax_float32_values(exported):
     for k, v in derived.items():
         assert consts[f"ACS_{k}"].view(np.uint32) == np.float32(v).view(np.uint32), k
     assert consts["ACS_DT_MAX"] == np.float32(_K["DT_MAX"])
+    try:  # the clipping constants are the JAX step's (issue 16, D9)
+        from acs_jax.filter.ops import CLIP_FRACTION
+        from acs_jax.filter.step import GYR_CLIP_STD
+    except ImportError:
+        pass
+    else:
+        assert consts["ACS_CLIP_FRACTION"] == np.float32(CLIP_FRACTION)
+        assert consts["ACS_GYR_CLIP_STD"] == np.float32(GYR_CLIP_STD)
     sha = hashlib.sha256((CONFIG_DIR / "default.toml").read_bytes()).hexdigest()
     assert f'#define ACS_PARAMS_SHA256 "{sha}"' in text
     assert "#define ACS_CALIB 0" in text
