@@ -151,6 +151,9 @@ static float heading_update(acs_state *s, const float r[9], const float m[3], fl
     /* the heading innovation beyond 3 sigma of the heading estimate: a field turned in the
      * horizontal plane disagrees with the gyro-propagated heading */
     g_i = acs_smooth_step(ACS_MAG_INNOV_SHARPNESS * ((fabsf(delta_y) - ACS_MAG_INNOV_THRESHOLD) - 3.0f * sqrtf(*p_yaw)));
+    if (s->gyr_clip) { /* after a clipped gyro the propagated heading is the suspect one */
+        g_i = 0.0f;
+    }
     /* new-field time-out: the timer runs while the field is disturbed but steady (the
      * candidate agrees with the reading); past mag_new_time the field is accepted */
     c_n = field_gate_n(m_norm, c_n0);
@@ -159,7 +162,7 @@ static float heading_update(acs_state *s, const float r[9], const float m[3], fl
     steady = 1.0f - (steady < 1.0f ? steady : 1.0f);
     g_sum = (g_n + g_d) + g_i;
     disturbed = g_sum < 1.0f ? g_sum : 1.0f;
-    new_t = (s->mag_new_t + dt_c) * (disturbed * steady);
+    new_t = disturbed * steady > 0.5f ? s->mag_new_t + dt_c : 0.0f; /* runs while disturbed and steady, else 0 */
     accept = acs_hermite_step(2.0f * clip01(new_t / ACS_MAG_NEW_TIME - 1.0f) - 1.0f);
     gate = g_sum * (1.0f - accept);
     s->mag_gate = gate;

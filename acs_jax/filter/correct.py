@@ -174,7 +174,7 @@ def heading_update(p: FilterParams, state: State, rot: Float[Array, "3 3"], mag:
     c_n, c_d = field_gates(c_n0, c_d0)
     steady = 1.0 - jnp.minimum(c_n + c_d, 1.0)
     disturbed = jnp.minimum(g_n + g_d + g_i, 1.0)
-    new_t = (refs0.new_t + dt_c) * (disturbed * steady)
+    new_t = jnp.where(disturbed * steady > 0.5, refs0.new_t + dt_c, 0.0)  # runs while disturbed and steady, else 0
     accept = hermite_step(2.0 * jnp.clip(new_t / p.mag_new_time - 1.0, 0.0, 1.0) - 1.0)
     gate = (g_n + g_d + g_i) * (1.0 - accept)
     r_y = p.mag_noise**2 * cc.inv_dt * (1.0 + p.mag_gate_gain * gate)
