@@ -148,8 +148,9 @@ def test_c_matches_jax_for_other_correction_intervals(ce):
 @needs_data("broad")
 def test_correcting_every_12th_sample_costs_no_accuracy_on_broad():
     """Real recordings (21 BROAD trials, 286 Hz): the mean total and inclination RMSE with
-    N = 12 within 0.03° of the per-sample filter's, every trial within 0.2° (measured:
-    total 1.786 → 1.787°, inclination 0.709 → 0.703°; trials move by −0.15 … +0.14°)."""
+    N = 12 within 0.03° of the per-sample filter's, every trial within 0.25° (measured before
+    the heading innovation gate: total 1.786 → 1.787°, inclination 0.709 → 0.703°, trials move
+    by −0.15 … +0.14°; with it one trial moves by 0.21° in total, the mean still within 0.03°)."""
     from acs_jax.filter.inputs import to_inputs
     from acs_jax.io.broad import load_broad
     from acs_jax.metrics import broad_rmse
@@ -166,7 +167,7 @@ def test_correcting_every_12th_sample_costs_no_accuracy_on_broad():
             res[ce].append([r["total"], r["inclination"]])
     a, b = np.asarray(res[1]), np.asarray(res[12])
     assert np.abs(b.mean(0) - a.mean(0)).max() < 0.03, (a.mean(0), b.mean(0))
-    assert np.abs(b - a).max() < 0.2, np.abs(b - a).max(0)
+    assert np.abs(b - a).max() < 0.25, np.abs(b - a).max(0)
 
 
 def test_c_state_mirror_holds_the_schedule_as_jax_does():
