@@ -18,7 +18,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from acs_jax.cli.firmware_run import load_any  # noqa: E402
+from acs_jax.io import load_recording as load_any  # noqa: E402
 from acs_jax.export.host import host_filter  # noqa: E402
 from acs_jax.filter import FilterConfig, FilterParams, run, to_inputs  # noqa: E402
 from tests.conftest import data_root  # noqa: E402

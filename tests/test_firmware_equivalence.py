@@ -83,7 +83,7 @@ CHUNK = 16384
 
 @needs_data(*REAL)
 def test_c_matches_jax_on_whole_real_recordings(params, filters):
-    from acs_jax.cli.firmware_run import load_any
+    from acs_jax.io import load_recording as load_any
     from acs_jax.filter import to_inputs
 
     for rel in REAL:

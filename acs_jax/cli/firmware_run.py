@@ -33,28 +33,6 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def load_any(path: Path, fmt: str | None = None):
-    """A :class:`Recording` from ``path``: the recording registry if available, else the built-in loaders."""
-    try:
-        from acs_jax.io.registry import load_recording
-    except ModuleNotFoundError:
-        load_recording = None
-    if load_recording is not None:
-        return load_recording(path, fmt)
-    from acs_jax.io.broad import load_broad
-    from acs_jax.io.npz import load_npz
-
-    if fmt in (None, "auto"):
-        suf = path.suffix.lower()
-        fmt = {".hdf5": "broad", ".h5": "broad", ".mat": "broad", ".npz": "npz"}.get(suf)
-        if fmt is None:
-            raise CLIError(f"{path}: unknown recording format {suf!r}; pass --format ({', '.join(FORMATS[1:])})")
-    loaders = {"broad": load_broad, "npz": load_npz}
-    if fmt not in loaders:
-        raise CLIError(f"--format {fmt!r}: unknown; choose from {', '.join(FORMATS)}")
-    return loaders[fmt](path)
-
-
 def write_attitude_csv(path: Path, t, q) -> None:
     """The `acs-jax estimate` CSV (its own writer when available): t, q body→ENU, roll/pitch/yaw in degrees."""
     try:
@@ -86,7 +64,9 @@ def run(args) -> int:
     from acs_jax.cli.common import input_files, refuse_output_over_input
 
     refuse_output_over_input(args.out, input_files(args))
-    rec = load_any(args.input, args.format)
+    from acs_jax.io import load_recording
+
+    rec = load_recording(args.input, args.format)
     use_mag = (not args.no_mag) and rec.mag is not None
     try:
         lib = build_host(args.dir)
