@@ -201,12 +201,13 @@ def test_estimate_real_fusion(tmp_path):
 
 # ------------------------------------------------------------------- evaluate
 def test_length_buckets():
-    from acs_jax.cli.evaluate import length_buckets
+    from acs_jax.batch.data import buckets
+    from acs_jax.cli.evaluate import COMPILE_COST_SAMPLES
 
-    assert length_buckets([2000, 1500], compile_cost=200_000) == [2000, 2000]  # one compile beats padding
-    assert length_buckets([100, 10_000_000], compile_cost=200_000) == [100, 10_000_000]
+    assert buckets([2000, 1500], compile_cost=200_000) == [(2000, [0, 1])]  # one compile beats padding
+    assert buckets([100, 10_000_000], compile_cost=200_000) == [(100, [0]), (10_000_000, [1])]
     lens = [46647, 61000, 50059, 57746]
-    assert set(length_buckets(lens)) == {61000}  # the BROAD trials: one shape
+    assert buckets(lens, COMPILE_COST_SAMPLES) == [(61000, [0, 1, 2, 3])]  # the BROAD trials: one shape
 
 
 def test_evaluate_cli_matches_direct_metric(fixture_run, tmp_path, capsys):

@@ -31,7 +31,7 @@ from acs_jax.cli.estimate import add_backend_option, filter_source
 from acs_jax.cli.main import CLIError
 from acs_jax.recording import RecordingError
 
-COMPILE_COST_SAMPLES = 200_000
+from acs_jax.batch.data import COMPILE_COST_SAMPLES  # noqa: E402  (one compile ≈ filtering this many samples)
 _SUFFIXES = (".hdf5", ".h5", ".mat", ".csv", ".npz", ".mcap")
 _METRICS = ("total", "heading", "inclination")
 
@@ -99,28 +99,6 @@ def evaluated(r) -> np.ndarray:
     return r.mask() & np.all(np.isfinite(r.quat_ref), axis=1)
 
 
-def length_buckets(lengths, compile_cost: int = COMPILE_COST_SAMPLES) -> list[int]:
-    """Padded length for each recording: contiguous groups of the sorted lengths, each
-    padded to its longest, minimising ``groups · compile_cost + Σ padded length`` (DP)."""
-    order = np.argsort(lengths)
-    ls = np.asarray(lengths)[order]
-    n = len(ls)
-    best = [0.0] + [np.inf] * n  # best[j]: cost of the first j sorted recordings
-    cut = [0] * (n + 1)
-    for j in range(1, n + 1):
-        for i in range(j):
-            c = best[i] + compile_cost + (j - i) * ls[j - 1]
-            if c < best[j]:
-                best[j], cut[j] = c, i
-    pad = np.zeros(n, dtype=np.int64)
-    j = n
-    while j > 0:
-        i = cut[j]
-        pad[order[i:j]] = ls[j - 1]
-        j = i
-    return pad.tolist()
-
-
 def _result(r, q, mode_mag: bool) -> dict:
     from acs_jax.api import broad_rmse_np
 
@@ -160,9 +138,9 @@ def evaluate_recordings(recs, src, calib=None, use_mag: bool = True, batch: int 
     from acs_jax.filter import Quaternions, run_batch, stack_inputs
 
     enable_jax_cache()
-    pads = length_buckets([r.n for r in recs])
-    for L in sorted(set(pads)):
-        idx = [k for k, p in enumerate(pads) if p == L]
+    from acs_jax.batch.data import buckets
+
+    for L, idx in buckets(recs, COMPILE_COST_SAMPLES):
         for mode_mag in (True, False):
             sel = [k for k in idx if (use_mag and recs[k].has_mag) == mode_mag]
             c = cfg.replace(use_mag=bool(cfg.use_mag and mode_mag))
