@@ -31,7 +31,7 @@ from acs_jax.cli.estimate import add_backend_option, filter_source
 from acs_jax.cli.main import CLIError
 from acs_jax.recording import RecordingError
 
-from acs_jax.batch.data import COMPILE_COST_SAMPLES  # noqa: E402  (one compile ≈ filtering this many samples)
+COMPILE_COST_SAMPLES = 200_000  # as acs_jax.batch.data (not imported here: a C run needs no JAX)
 _SUFFIXES = (".hdf5", ".h5", ".mat", ".csv", ".npz", ".mcap")
 _METRICS = ("total", "heading", "inclination")
 
