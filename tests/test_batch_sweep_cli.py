@@ -9,13 +9,17 @@ import numpy as np
 import pytest
 
 from acs_jax.cli.main import main
-from acs_jax.filter import FilterParams
+from acs_jax.filter import FilterConfig, FilterParams
 from acs_jax.io.npz import save_npz
 from batch_synth import synth
 from conftest import data_root, needs_data
 from test_batch_runs import CHUNK, LENGTHS, SWEEP_VALUES, T, direct_metric, single_q
 
 BROAD = ("broad/02_undisturbed_slow_rotation_B.hdf5", "broad/01_undisturbed_slow_rotation_A.mat")
+
+
+# the sweep without --params runs the shipped structure: the schedule in Hz, resolved for the data
+SHIPPED = FilterConfig.shipped()
 
 
 def test_sweep_cli_synthetic(tmp_path, capsys):
@@ -45,7 +49,7 @@ def test_sweep_cli_synthetic(tmp_path, capsys):
     # one pair against a direct run
     names = doc["recordings"]
     j = names.index("synth2")
-    want = direct_metric(single_q(FilterParams.default().replace(acc_noise=SWEEP_VALUES[1]), recs[2]), recs[2])
+    want = direct_metric(single_q(FilterParams.default().replace(acc_noise=SWEEP_VALUES[1]), recs[2], config=SHIPPED.for_dt(recs[2].dt)), recs[2])
     np.testing.assert_allclose(rmse[1, j], want, rtol=2e-4, atol=1e-5)
     assert (tmp_path / "sweep.png").stat().st_size > 1000
     assert "best (total) acc_noise=" in capsys.readouterr().out
@@ -88,7 +92,7 @@ def test_sweep_cli_broad_excerpts(tmp_path):
     rmse = np.asarray(doc["rmse_deg"])
     for j, name in enumerate(doc["recordings"]):
         r = next(x for x in recs if x.name == name)
-        want = direct_metric(single_q(FilterParams.default().replace(acc_noise=0.05), r), r)  # grid point 0
+        want = direct_metric(single_q(FilterParams.default().replace(acc_noise=0.05), r, config=SHIPPED.for_dt(r.dt)), r)  # grid point 0
         np.testing.assert_allclose(rmse[0, j], want, rtol=2e-4, atol=1e-4)
         assert 0.01 < want[0] < 90
 
@@ -119,8 +123,8 @@ def test_sweep_cli_reads_csv_and_applies_calib(tmp_path):
     doc = json.loads(out.read_text())
     rmse = np.asarray(doc["rmse_deg"])
     p = FilterParams.default().replace(acc_noise=SWEEP_VALUES[1])
-    want = direct_metric(single_q(p, r2, calib=cal), r2)
+    want = direct_metric(single_q(p, r2, config=SHIPPED.for_dt(r2.dt), calib=cal), r2)
     np.testing.assert_allclose(rmse[1, 0], want, rtol=2e-4, atol=1e-5)
-    plain = direct_metric(single_q(p, r2), r2)
+    plain = direct_metric(single_q(p, r2, config=SHIPPED.for_dt(r2.dt)), r2)
     assert np.abs(plain - want).max() > 1e-3
-    assert doc["calib"].endswith("cal.toml") and doc["config"]["correct_every"] == 12
+    assert doc["calib"].endswith("cal.toml") and doc["config"]["correct_every"] == SHIPPED.for_dt(r2.dt).correct_every
