@@ -69,15 +69,16 @@ def test_make_report_analytic(tmp_path):
 def test_cli_report_on_mcap(tmp_path):
     from acs_jax.cli.main import main
     from acs_jax.cli.report import load_input
-    from acs_jax.filter.files import load_filter_params
-    from acs_jax.filter import FilterConfig, run, to_inputs
+    from acs_jax.filter.files import load_filter
+    from acs_jax.filter import run, to_inputs
 
     peers = tmp_path / "peers.json"
     peers.write_text(json.dumps({"imu_small": {"peer": {"total": 1.0, "heading": 0.5, "inclination": 0.8}}}))
     out = tmp_path / "rep"
     assert main(["report", str(FIXTURE), "--peers", str(peers), "--out", str(out), "--backend", "jax"]) == 0
     rec = load_input(FIXTURE)
-    q = np.asarray(run(load_filter_params(None), FilterConfig(), to_inputs(rec)).q, np.float64)  # one chunk, unpadded
+    p, cfg = load_filter(None)  # the shipped defaults: the schedule in Hz, resolved by run for the recording
+    q = np.asarray(run(p, cfg, to_inputs(rec)).q, np.float64)
     want = broad_rmse(q, rec.quat_ref, rec.eval_mask)  # the JAX metric, float32
     row = _rows(out / "index.md")["imu_small"]
     assert [float(x) for x in row[4:]] == pytest.approx([want[k] for k in ("total", "heading", "inclination")], abs=1.5e-3)
