@@ -27,3 +27,16 @@ def needs_data(*rel: str):
 @pytest.fixture(scope="session")
 def data_dir() -> Path:
     return data_root()
+
+
+@pytest.fixture(autouse=True)
+def _restore_jax_x64():
+    """Every test starts and ends with the process's float64 setting as it found it: a
+    command run in-process (``calibrate --dtype float64``) turns x64 on globally, which would
+    otherwise leak into later tests (MJX then mixes float64 and float32)."""
+    import jax
+
+    before = bool(jax.config.jax_enable_x64)
+    yield
+    if bool(jax.config.jax_enable_x64) != before:
+        jax.config.update("jax_enable_x64", before)
