@@ -208,25 +208,31 @@ class FilterSource:
             self._loaded = (params, cfg, calib)
         return self._loaded
 
+    def light_config(self):
+        """The :class:`FilterConfig` this source runs with, read without JAX (the given
+        config, else the parameter file's ``[config]``, else the shipped default); None when
+        the file cannot be read or parsed (the loader reports it)."""
+        FC = _config_class()
+        if self.config_spec is not None:
+            return self.config_spec
+        if not self._is_path(self.params_spec):
+            return FC.shipped()
+        import tomllib
+
+        try:
+            table = tomllib.loads(Path(self.params_spec).read_text(encoding="utf-8")).get("config")
+            return FC.from_toml_table(table, source=str(self.params_spec)) if isinstance(table, dict) else FC.shipped()
+        except (OSError, ValueError, TypeError):
+            return None
+
     def schedule_samples(self, dt_med: float | None):
         """``(needs the rate, correct_every)`` when the schedule is set in Hz (the config's
         ``correction_hz`` without ``correct_every``, as the defaults have it): resolved by
         :meth:`FilterConfig.for_rate` for the median step ``dt_med``; ``(False, None)`` when
         the config gives ``correct_every``. Reads the file's ``[config]`` without JAX."""
-        FC = _config_class()
-        cfg = self.config_spec
+        cfg = self.light_config()
         if cfg is None:
-            if self._is_path(self.params_spec):
-                import tomllib
-
-                try:
-                    table = tomllib.loads(Path(self.params_spec).read_text()).get("config")
-                    cfg = (FC.shipped() if not isinstance(table, dict)
-                           else FC.from_toml_table(table, source=str(self.params_spec)))
-                except (OSError, ValueError, TypeError):
-                    return False, None  # the loader reports it
-            else:
-                cfg = FC.shipped()
+            return False, None  # the loader reports it
         if getattr(cfg, "correct_every", 1) is not None:
             return False, None
         return True, (None if dt_med is None else cfg.for_rate(1.0 / dt_med).correct_every)
@@ -460,23 +466,9 @@ def schedule_warning(src: FilterSource, dt) -> str | None:
     dt_med = _median_dt(dt)
     if dt_med is None:
         return None
-    FC = _config_class()
-    cfg = src.config_spec
+    cfg = src.light_config()
     if cfg is None:
-        table = None
-        if FilterSource._is_path(src.params_spec):
-            import tomllib
-
-            try:
-                table = tomllib.loads(Path(src.params_spec).read_text()).get("config")
-            except (OSError, ValueError):
-                return None  # the loader reports it
-        elif src.params_spec is not None:
-            return None
-        try:
-            cfg = FC.from_toml_table(table) if isinstance(table, dict) else FC.shipped()
-        except ValueError:
-            return None
+        return None  # the loader reports it
     rate = 1.0 / dt_med
     n = cfg.for_rate(rate).correct_every
     if rate / n < MIN_CORRECTION_HZ:

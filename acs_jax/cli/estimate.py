@@ -77,21 +77,12 @@ def sensor_ranges(args, rec, src):
     """``(src, clipped codes or None)``: the sensor ranges from ``--*-range``, else the
     parameter file's ``[config]``, else detected from the recording (:mod:`acs_jax.io.clipping`);
     with any, the filter runs with them in its config and each clipped sensor gets a warning."""
-    import tomllib
-
-    from acs_jax.api import FilterSource, _config_class
+    from acs_jax.api import FilterSource
     from acs_jax.io.clipping import clip_codes, clip_counts, detect_ranges
 
-    FC = _config_class()
-    cfg = src.config_spec
+    cfg = src.light_config()
     if cfg is None:
-        table = None
-        if FilterSource._is_path(src.params_spec):
-            try:
-                table = tomllib.loads(open(src.params_spec, encoding="utf-8").read()).get("config")
-            except (OSError, ValueError):
-                table = None  # the loader reports it
-        cfg = FC.from_toml_table(table, source=str(src.params_spec)) if isinstance(table, dict) else FC.shipped()
+        return src, None  # the loader reports the bad file
     given = {k: getattr(args, k, None) for k in ("gyr_range", "acc_range", "mag_range")}
     ranges = {k: (given[k] if given[k] is not None else getattr(cfg, k)) for k in given}
     detected = {k: v for k, v in detect_ranges(rec).items() if ranges.get(k) is None}
