@@ -218,122 +218,13 @@ def rasteiro_trials(quick: bool):
 
 
 # ---------------------------------------------------------------------------- simulated disturbances
-SIM_HZ = 600.0
-SIM_FIELD = (50.0, 53.0, 0.0)  # µT, inclination, declination 0: magnetic north = the truth's north
-SCENARIOS = ("dipoles_passing", "ferrous_surroundings", "field_step", "magnet_attached")
-
-
-def _motion(seconds: float, rng):
-    """Rest 3 s, then random minimum-jerk turns about the vertical (±30-180°) and tilts
-    (roll/pitch to ±35°) with pauses: a hand-held / vehicle-like motion with heading changes."""
-    from acs_jax.sim.trajectory import Trajectory, np_quat_from_rpy, np_quat_mul
-
-    tr = Trajectory(SIM_HZ, np_quat_from_rpy(0.0, 0.0, rng.uniform(-np.pi, np.pi)))
-    tr.hold(3.0)
-    while tr.n / SIM_HZ < seconds - 4.0:
-        c = rng.random()
-        if c < 0.45:
-            tr.move_earth([0, 0, 1], np.radians(rng.uniform(30, 180)) * rng.choice([-1, 1]), rng.uniform(1.5, 4.0))
-        elif c < 0.8:
-            from acs_jax.io.quat_np import to_rpy
-
-            yaw = float(to_rpy(tr.current)[2])
-            q = np_quat_mul(np_quat_from_rpy(0, 0, yaw),
-                            np_quat_from_rpy(*np.radians(rng.uniform(-35, 35, 2)), 0.0))
-            tr.move_to(q, rng.uniform(1.0, 3.0))
-        tr.hold(rng.uniform(0.3, 2.0))
-    tr.hold(max(seconds - tr.n / SIM_HZ, 0.1))
-    return tr
-
-
-def _smooth_noise(n, rng, tau_s, dims=3):
-    """Zero-mean smooth random signal, unit RMS per axis (white noise through a two-pole low-pass)."""
-    a = np.exp(-1.0 / (tau_s * SIM_HZ))
-    x = rng.normal(size=(n, dims))
-    for _ in range(2):
-        y = np.empty_like(x)
-        acc = np.zeros(dims)
-        for k in range(n):
-            acc = a * acc + (1 - a) * x[k]
-            y[k] = acc
-        x = y
-    return x / np.sqrt(np.mean(x**2, axis=0))
-
-
-def dipole_field_uT(p, pos, moment):
-    """Field (µT) at points ``p`` (N, 3) m of a dipole of ``moment`` (A·m²) at ``pos``:
-    ``B = μ0/4π (3 (m·r̂) r̂ − m)/|r|³`` (as :func:`acs_jax.sim.hexapod.convert.dipole_field_uT`,
-    written out here so the benchmark does not import MuJoCo)."""
-    r = p - pos
-    d = np.linalg.norm(r, axis=1, keepdims=True)
-    rh = r / d
-    return 1e-7 * (3 * (rh @ moment)[:, None] * rh - moment) / d**3 * 1e6
-
-
-def sim_ideal(kind: str, seconds: float, seed: int):
-    """Ideal motion of scenario ``kind`` with its magnetic disturbance in ``mag``."""
-    from acs_jax.sim.ideal import IdealMotion
-    from acs_jax.sim.trajectory import geomagnetic_field, np_quat_rotate_inv
-
-    rng = np.random.default_rng(1000 * SCENARIOS.index(kind) + seed)
-    h = geomagnetic_field(*SIM_FIELD)
-    ideal = _motion(seconds, rng).build(kind, h)
-    t, q = ideal.t, ideal.quat
-    n = len(t)
-    B = np.zeros((n, 3))       # earth-frame disturbance (µT)
-    bb = np.zeros((n, 3))      # body-frame hard-iron change (µT)
-    if kind == "dipoles_passing":
-        # walking along +x at 0.8 m/s past steel objects / motors 0.25-0.5 m beside the path
-        p = np.column_stack([0.8 * t, np.zeros(n), np.zeros(n)])
-        for x in np.arange(6.0, 0.8 * seconds, 7.0):
-            d = rng.normal(size=3)
-            pos = np.array([x, rng.uniform(0.25, 0.5) * rng.choice([-1, 1]), rng.uniform(-0.2, 0.2)])
-            B += dipole_field_uT(p, pos, rng.uniform(2.0, 6.0) * d / np.linalg.norm(d))
-    elif kind == "ferrous_surroundings":
-        # from 15 s to 45 s (of 60) inside a steel structure: a slowly varying offset of ~40 % of |h|
-        w = np.clip((t - 0.25 * seconds) / 1.0, 0, 1) * np.clip((0.75 * seconds - t) / 1.0, 0, 1)
-        B = 0.4 * np.linalg.norm(h) / np.sqrt(3) * _smooth_noise(n, rng, 3.0) * w[:, None]
-    elif kind == "field_step":
-        # at half time the horizontal field turns by 40° (norm and dip unchanged) and stays
-        ang = np.radians(40.0) * rng.choice([-1, 1]) * (t >= 0.5 * seconds)
-        c, s = np.cos(ang), np.sin(ang)
-        hr = np.column_stack([c * h[0] - s * h[1], s * h[0] + c * h[1], np.full(n, h[2])])
-        B = hr - h
-    elif kind == "magnet_attached":
-        # at a third of the time a magnet gets fixed to the body: 25 µT body-frame offset (0.5 s ramp)
-        d = rng.normal(size=3)
-        ramp = np.clip((t - seconds / 3) / 0.5, 0, 1)
-        bb = 25.0 * d / np.linalg.norm(d) * ramp[:, None]
-    else:
-        raise KeyError(kind)
-    mag = np_quat_rotate_inv(q, h[None] + B) + bb
-    mask = t >= 3.0
-    return IdealMotion(t=t, quat=q, gyr=ideal.gyr, acc=ideal.acc, mag=mag, temp=ideal.temp, name=f"{kind}_s{seed}",
-                       eval_mask=mask, extras=ideal.extras)
+from acs_jax.sim.disturbances import (  # noqa: E402  (moved to the library; the tuner simulates other seeds)
+    SCENARIOS, SIM_FIELD, SIM_HZ, dipole_field_uT, disturbance_recordings, sim_ideal)
 
 
 def sim_trials(quick: bool, seeds: int, seconds: float = 60.0):
-    import jax
-
-    from acs_jax.sim.sensors import SensorModel
-
-    model = SensorModel("bmi088")
-    out = []
-    rates = (50.0, 100.0, 300.0)
-    for kind in SCENARIOS:
-        for seed in range(1 if quick else seeds):
-            ideal = sim_ideal(kind, seconds, seed)
-            key = jax.random.PRNGKey(seed + 17 * SCENARIOS.index(kind))
-            unit = model.draw(jax.random.fold_in(key, 1))
-            M = np.asarray(unit.mag.M, np.float64)
-            b = np.asarray(unit.mag.b, np.float64)
-            for rate in rates:
-                rec = model.corrupt(unit, ideal, jax.random.fold_in(key, int(rate)), rate_hz=rate)
-                # the magnetometer as after a calibration (the unit's true hard/soft iron removed):
-                # what remains is the scenario's disturbance
-                rec = rec.replace(mag=np.linalg.solve(M, (rec.mag - b).T).T, name=f"{ideal.name}@{rate:.0f}Hz")
-                out.append((rec, [f"sim/{kind}/{rate:.0f}Hz"]))
-    return out
+    """The benchmark's simulated trials: seeds 0 … ``seeds`` − 1 (only 0 with ``quick``), 50/100/300 Hz."""
+    return disturbance_recordings(range(1 if quick else seeds), (50.0, 100.0, 300.0), seconds)
 
 
 # ============================================================================ scoring
