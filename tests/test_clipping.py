@@ -80,4 +80,5 @@ def test_filter_told_the_range_recovers_on_real_data(data_dir):
     q0 = np.asarray(run(p, FilterConfig(), to_inputs(rec), reducer=Quaternions(), chunk=16384))
     q1 = np.asarray(run(p, FilterConfig(gyr_range=1e3, acc_range=1e3, mag_range=1e4), to_inputs(rec),
                         reducer=Quaternions(), chunk=16384))
-    np.testing.assert_array_equal(q0, q1)
+    # (equal to float32 rounding: the ranged step is a different XLA graph, fused differently)
+    np.testing.assert_allclose(q0, q1, rtol=0, atol=2e-7)

@@ -156,13 +156,21 @@ def step(
     prop = propagate(p, state, sample, coeffs, corr, clip_a, clip_g)
     t_new = jnp.where(state.started, state.t + sample.dt, 0.0)
 
+    def held(new: State) -> State:
+        """A missing (invalid) sample leaves the state as it was; the schedule's clock runs on.
+        Only the leaves a branch changed are selected (a leaf passed through is the same
+        traced value: selecting it would cost a copy of the whole state per sample)."""
+        new = jax.tree.map(lambda n_, o_: n_ if n_ is o_ else jnp.where(sample.valid, n_, o_), new, state_in)
+        return State(att=new.att, lp=new.lp, mag_ref=new.mag_ref, since=new.since, gates=new.gates, align=new.align,
+                     t=new.t, phase=phase, aligned=new.aligned, started=new.started)
+
     def corrected(_):
         m = measure(p, state, prop, sample, corr)
         att, lp, refs, gates, rest_acc = correct(p, state, prop, m, use_mag, clip_a is not None, clip_m, clip_g is not None)
         z, z3 = jnp.zeros_like(t_new), jnp.zeros_like(prop.acc_mean)
         since = Interval(n=z, dt=z, phi=z3, acc_sum=z3, acc_x=z3, rest_acc=rest_acc, acc_clip=z, gyr_clip=z)
-        return State(att=att, lp=lp, mag_ref=refs, since=since, gates=gates, align=state.align, t=t_new,
-                     phase=phase, aligned=state.aligned, started=jnp.asarray(True))
+        return held(State(att=att, lp=lp, mag_ref=refs, since=since, gates=gates, align=state.align, t=t_new,
+                          phase=phase, aligned=state.aligned, started=jnp.asarray(True)))
 
     def between(_):
         # an aligned filter between corrections: only the propagation counts
@@ -172,8 +180,8 @@ def step(
                                   bias=state.att.bias, p_bias=state.att.p_bias)
         lp = LowPass(gyr=prop.lp_gyr, acc=m.lp_acc, mag=m.lp_mag, acc_earth=state.lp.acc_earth,
                      acc_earth_rate=state.lp.acc_earth_rate)
-        return State(att=att, lp=lp, mag_ref=state.mag_ref, since=prop.since, gates=state.gates, align=state.align,
-                     t=t_new, phase=phase, aligned=state.aligned, started=jnp.asarray(True))
+        return held(State(att=att, lp=lp, mag_ref=state.mag_ref, since=prop.since, gates=state.gates,
+                          align=state.align, t=t_new, phase=phase, aligned=state.aligned, started=jnp.asarray(True)))
 
     def filtered(_):
         if corr_now is True:
@@ -187,14 +195,10 @@ def step(
     else:
         def aligning(_):
             m = measure(p, state, prop, sample, corr)
-            return align_update(p, state, prop, m, t_new, phase, use_mag)
+            return held(align_update(p, state, prop, m, t_new, phase, use_mag))
 
         new = jax.lax.cond(state.aligned, filtered, aligning, None)
 
-    # a missing (invalid) sample leaves the state as it was; the schedule's clock runs on
-    new = jax.tree.map(lambda n_, o_: jnp.where(sample.valid, n_, o_), new, state_in)
-    new = State(att=new.att, lp=new.lp, mag_ref=new.mag_ref, since=new.since, gates=new.gates, align=new.align,
-                t=new.t, phase=phase, aligned=new.aligned, started=new.started)
 
     state = state_in
     zero = jnp.zeros_like(prop.rest_gyr)
