@@ -379,9 +379,54 @@ def _resolve(cfg, dt_med):
     return cfg
 
 
+def _index(key: str | None, f, cfg) -> None:
+    """Index the library of the host filter ``f`` under ``key`` (atomically; no index on failure)."""
+    if key is None:
+        return
+    lib = getattr(f.lib, "_name", None)
+    if lib and Path(lib).is_file():
+        p = _index_path(key)
+        try:
+            p.parent.mkdir(parents=True, exist_ok=True)
+            tmp = p.with_suffix(f".{os.getpid()}.tmp")
+            tmp.write_text(json.dumps({"lib": str(lib), "use_mag": cfg.use_mag, "correct_every": cfg.correct_every}))
+            os.replace(tmp, p)
+        except OSError:
+            pass  # no index: the next run exports again
+
+
+def _c_filter_light(src: FilterSource, use_mag: bool, key: str | None = None, dt_med: float | None = None):
+    """The first C build without JAX, or None when it needs JAX: the defaults or a shipped
+    parameter file whose constants are in the precomputed table (:mod:`acs_jax.export.frozen`),
+    no calibration and no config object. The header is rendered from the table by the same
+    function the JAX path uses, so it is the same text (tests/test_precomputed.py)."""
+    if src.calib_spec is not None or src.config_spec is not None:
+        return None
+    if not (src.params_spec is None or FilterSource._is_path(src.params_spec)):
+        return None
+    from acs_jax.export.frozen import precomputed_constants
+
+    consts = precomputed_constants(src.params_spec)
+    cfg = src.light_config()
+    if consts is None or cfg is None:
+        return None
+    from acs_jax.export.header import header_from_constants
+    from acs_jax.export.host import host_filter_from_header
+
+    key = src.c_key(use_mag, dt_med) if key is None else key
+    cfg = _resolve(cfg, dt_med).replace(use_mag=bool(cfg.use_mag and use_mag))
+    f = host_filter_from_header(header_from_constants(consts, config=cfg), cfg)
+    _index(key, f, cfg)
+    return f, cfg.use_mag
+
+
 def _c_filter_cold(src: FilterSource, use_mag: bool, key: str | None = None, dt_med: float | None = None):
-    """Export the header (JAX), build the library (:func:`acs_jax.export.host.host_filter`),
-    index it by :meth:`FilterSource.c_key`; returns the host binding's :class:`CFilter`."""
+    """Build the library (:func:`acs_jax.export.host.host_filter`): from precomputed
+    constants without JAX where :func:`_c_filter_light` can, else exporting the header with
+    JAX; index it by :meth:`FilterSource.c_key`; returns ``(CFilter, effective use_mag)``."""
+    light = _c_filter_light(src, use_mag, key, dt_med)
+    if light is not None:
+        return light
     import inspect
 
     from acs_jax.export.host import host_filter
@@ -391,18 +436,7 @@ def _c_filter_cold(src: FilterSource, use_mag: bool, key: str | None = None, dt_
     cfg = _resolve(cfg, dt_med).replace(use_mag=bool(cfg.use_mag and use_mag))
     kw = {"config": cfg} if "config" in inspect.signature(host_filter).parameters else {"use_mag": cfg.use_mag}
     f = host_filter(params, calib, **kw)
-    if key is not None:
-        lib = getattr(f.lib, "_name", None)
-        if lib and Path(lib).is_file():
-            p = _index_path(key)
-            try:
-                p.parent.mkdir(parents=True, exist_ok=True)
-                tmp = p.with_suffix(f".{os.getpid()}.tmp")
-                tmp.write_text(json.dumps({"lib": str(lib), "use_mag": cfg.use_mag,
-                                           "correct_every": cfg.correct_every}))
-                os.replace(tmp, p)
-            except OSError:
-                pass  # no index: the next run exports again
+    _index(key, f, cfg)
     return f, cfg.use_mag
 
 

@@ -16,12 +16,11 @@ the same arithmetic on each sample's ``dt``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from acs_jax.export.frozen import Constant
 from acs_jax.calibration.model import Calibration, Correction, prepare
 from acs_jax.filter.params import FilterParams
 
@@ -32,9 +31,7 @@ try:  # the filter split into parts (acs_jax.filter.ops holds the shared constan
               MAG_MAX=_ops.MAG_MAX, TEMP_MIN=_ops.TEMP_MIN, TEMP_MAX=_ops.TEMP_MAX, DT_MAX=_ops.DT_MAX)
     _earth_lp_constants = _ops.earth_lp_constants
     _K["CLIP_FRACTION"] = getattr(_ops, "CLIP_FRACTION", 0.999)
-    from acs_jax.filter import step as _step
-
-    _K["GYR_CLIP_STD"] = getattr(_step, "GYR_CLIP_STD", 10.0)
+    _K["GYR_CLIP_STD"] = getattr(_ops, "GYR_CLIP_STD", 10.0)
 except ImportError:  # the one-module filter (acs_jax.filter.core)
     from acs_jax.filter import core as _core
 
@@ -52,17 +49,6 @@ SATURATION = {k: _K[k] for k in ("GYR_MAX", "ACC_MAX", "MAG_MAX", "TEMP_MIN", "T
 def _values(p):
     """The parameters as read by the filter: ``p.unwrap()`` where parameter sets have it."""
     return p.unwrap() if hasattr(type(p), "unwrap") else p
-
-
-@dataclass(frozen=True)
-class Constant:
-    """One header entry: C macro name, float32 value(s), unit and meaning."""
-
-    name: str
-    value: np.ndarray  # float32, scalar or flat array (row-major)
-    unit: str
-    doc: str
-    used: bool = True  # False: informational only (the C does not read it)
 
 
 @jax.jit
@@ -140,7 +126,7 @@ def filter_constants(params: FilterParams) -> list[Constant]:
         ("CLIP_FRACTION", _K.get("CLIP_FRACTION", 0.999), "-",
          "a reading at >= this fraction of its sensor's range is clipped (ops.CLIP_FRACTION)"),
         ("GYR_CLIP_STD", _K.get("GYR_CLIP_STD", 10.0), "-",
-         "a clipped gyro's unknown excess rate as a standard deviation, in units of its range (step.GYR_CLIP_STD)"),
+         "a clipped gyro's unknown excess rate as a standard deviation, in units of its range (ops.GYR_CLIP_STD)"),
     ):
         out.append(Constant(name, _f32(v), unit, doc))
     for k, (unit, doc) in _DERIVED_DOC.items():

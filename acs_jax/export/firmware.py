@@ -17,7 +17,6 @@ carries the exported config as their defaults (``ACS_DEFAULT_CORRECT_EVERY``,
 from __future__ import annotations
 
 import hashlib
-import math
 import shutil
 from pathlib import Path
 
@@ -27,17 +26,13 @@ from acs_jax.atomic import atomic_write
 from acs_jax.calibration.model import Calibration, Correction
 from acs_jax.config import REPO_ROOT
 from acs_jax.export.constants import calibration_constants, filter_constants
-from acs_jax.export.header import render_header
+from acs_jax.export.header import header_from_constants
+from acs_jax.export.sources import C_SOURCES, C_UNITS, FIRMWARE_SRC
 from acs_jax.filter.config import FilterConfig
 from acs_jax.filter.params import FilterParams
 
 __all__ = ["FIRMWARE_SRC", "C_SOURCES", "C_UNITS", "export_firmware", "sha256_file", "render_params_header",
            "resolve_config"]
-
-FIRMWARE_SRC = Path(__file__).resolve().parents[1] / "_firmware" if (Path(__file__).resolve().parents[1] / "_firmware").is_dir() else REPO_ROOT / "firmware_export"  # a wheel's copy (setup.py), else the checkout's
-# one concept per .c/.h pair (x-io Fusion's layout); acs_filter composes them
-C_UNITS = ("acs_filter.c", "acs_inputs.c", "acs_propagate.c", "acs_correct.c", "acs_align.c", "acs_math.c")
-C_SOURCES = ("acs_settings.h", "acs_state.h", *(n for c in C_UNITS for n in (c[:-2] + ".h", c)))
 
 
 def resolve_config(params, config: FilterConfig | None = None) -> FilterConfig:
@@ -67,17 +62,8 @@ def render_params_header(params: FilterParams, calib: Calibration | Correction |
     """Text of ``acs_params.h`` for these parameters (and calibration, None = identity);
     ``config``: the settings' defaults (None: :func:`resolve_config`)."""
     cfg = resolve_config(params, config)
-    consts = filter_constants(params)
-    on, k, cc = calibration_constants(calib)
-    vals = {c.name: float(c.value) for c in consts}
-    counts = {
-        "ALIGN_SETTLE_N": int(math.ceil(vals["ALIGN_SETTLE_S"] * rate_hz - 1e-6)),
-        "ALIGN_AVG_N": int(math.ceil(vals["ALIGN_AVG_S"] * rate_hz - 1e-6)),
-    }
-    notes = list(notes or [])
-    if not on:
-        notes.append("no calibration: identity (the correction stage is compiled out)")
-    return render_header(consts, on, k, cc, source, sha256, notes, rate_hz, counts, cfg)
+    return header_from_constants(filter_constants(params), calibration_constants(calib), source, sha256, notes,
+                                 rate_hz, cfg)
 
 
 def export_firmware(params: FilterParams, out_dir: str | Path, calib: Calibration | Correction | None = None,

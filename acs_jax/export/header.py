@@ -11,9 +11,9 @@ import math
 
 import numpy as np
 
-from acs_jax.export.constants import Constant
+from acs_jax.export.frozen import Constant
 
-__all__ = ["hex_literal", "parse_hex_literal", "render_header"]
+__all__ = ["hex_literal", "parse_hex_literal", "render_header", "header_from_constants"]
 
 GUARD = "ACS_PARAMS_H"
 
@@ -122,3 +122,22 @@ def render_header(consts: list[Constant], calib_on: bool, temp_k: int, calib_con
             out.append(f"#define ACS_{c.name} {{{body}}}")
     out += ["", f"#endif /* {GUARD} */", ""]
     return "\n".join(out)
+
+
+def header_from_constants(consts: list[Constant], calib: tuple[bool, int, list[Constant]] = (False, 0, []),
+                          source: str = "(defaults)", sha256: str = "-", notes: list[str] | None = None,
+                          rate_hz: float = 100.0, config=None) -> str:
+    """``acs_params.h`` from computed constants (no JAX: the filter constants come from
+    :func:`acs_jax.export.constants.filter_constants` or the precomputed table,
+    :mod:`acs_jax.export.frozen`); ``calib`` = ``(enabled, temperature degree, constants)``
+    of :func:`acs_jax.export.constants.calibration_constants`."""
+    on, k, cc = calib
+    vals = {c.name: float(c.value) for c in consts if np.asarray(c.value).ndim == 0}
+    counts = {
+        "ALIGN_SETTLE_N": int(math.ceil(vals["ALIGN_SETTLE_S"] * rate_hz - 1e-6)),
+        "ALIGN_AVG_N": int(math.ceil(vals["ALIGN_AVG_S"] * rate_hz - 1e-6)),
+    }
+    notes = list(notes or [])
+    if not on:
+        notes.append("no calibration: identity (the correction stage is compiled out)")
+    return render_header(consts, on, k, cc, source, sha256, notes, rate_hz, counts, config)

@@ -25,9 +25,11 @@ from pathlib import Path
 
 import numpy as np
 
-from acs_jax.export.firmware import C_SOURCES, C_UNITS, FIRMWARE_SRC, export_firmware, resolve_config
+from acs_jax.atomic import atomic_write
+from acs_jax.export.sources import C_SOURCES, C_UNITS, FIRMWARE_SRC
 
-__all__ = ["STRICT_FLAGS", "cache_dir", "build_host", "CFilter", "host_filter", "FirmwareBuildError", "StateStruct",
+__all__ = ["STRICT_FLAGS", "cache_dir", "build_host", "CFilter", "host_filter", "host_filter_from_header",
+           "FirmwareBuildError", "StateStruct",
            "SettingsStruct", "state_fields"]
 
 STRICT_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-pedantic", "-Wdouble-promotion", "-Werror", "-ffp-contract=off")
@@ -229,18 +231,34 @@ def host_filter(params, calib=None, use_mag: bool | None = None, q0=None, workdi
     the defaults). ``use_mag`` None: the config's (True by default). A schedule set in Hz
     (``correct_every`` None) needs the recording's ``rate_hz``: the C derives N from it
     at init, as :meth:`FilterConfig.for_rate` does."""
-    from acs_jax.export.firmware import render_params_header
+    from acs_jax.export.firmware import render_params_header, resolve_config
 
     cfg = resolve_config(params, config)
     if cfg.correct_every is None and rate_hz is None:
         raise ValueError("host_filter: the schedule is set in Hz (correction_hz); pass the recording's rate_hz")
-    text = render_params_header(params, calib, config=cfg)
+    return host_filter_from_header(render_params_header(params, calib, config=cfg), cfg, use_mag, q0, workdir, rate_hz)
+
+
+def host_filter_from_header(text: str, cfg, use_mag: bool | None = None, q0=None, workdir: str | Path | None = None,
+                            rate_hz: float | None = None) -> CFilter:
+    """:func:`host_filter` from the text of ``acs_params.h`` (no JAX: the text may come
+    from :func:`acs_jax.export.header.header_from_constants` and the precomputed constants,
+    :mod:`acs_jax.export.frozen`) and the config ``cfg`` it was rendered with. The sources
+    go into a cache directory named by the text's SHA-256; the library is built once per
+    sources and flags (:func:`build_host`)."""
+    if cfg.correct_every is None and rate_hz is None:
+        raise ValueError("host_filter: the schedule is set in Hz (correction_hz); pass the recording's rate_hz")
     key = hashlib.sha256(text.encode()).hexdigest()[:24]
     d = Path(workdir) if workdir else cache_dir() / "src" / key
     if not (d / "acs_params.h").exists() or (d / "acs_params.h").read_text() != text or any(
         not (d / n).exists() or (d / n).read_bytes() != (FIRMWARE_SRC / n).read_bytes() for n in C_SOURCES
     ):
-        export_firmware(params, d, calib, config=cfg)
+        d.mkdir(parents=True, exist_ok=True)
+        with atomic_write(d / "acs_params.h") as f:
+            f.write(text)
+        for name in C_SOURCES:
+            shutil.copyfile(FIRMWARE_SRC / name, d / (name + ".tmp"))
+            (d / (name + ".tmp")).replace(d / name)
     return CFilter(build_host(d), use_mag=cfg.use_mag if use_mag is None else use_mag, q0=q0,
                    correct_every=cfg.correct_every, sample_rate_hz=rate_hz,
                    correction_hz=getattr(cfg, "correction_hz", None) if cfg.correct_every is None else None,

@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from acs_jax.export.firmware import C_UNITS, FIRMWARE_SRC
+from acs_jax.export.sources import C_UNITS, FIRMWARE_SRC
 
 __all__ = ["TARGETS", "Target", "have_toolchain", "have_qemu", "write_vector_header", "build_elf", "run_qemu",
            "parse_quat_lines", "count_instructions", "count_by_function", "object_sizes", "image_sizes", "TargetError"]

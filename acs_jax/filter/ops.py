@@ -56,6 +56,7 @@ def saturate(x: Inputs) -> Inputs:
 
 
 CLIP_FRACTION = 0.999  # a reading at ≥ this fraction of its range counts as clipped
+GYR_CLIP_STD = 10.0  # a clipped gyro's unknown excess rate, as a standard deviation in units of its range
 
 
 def clip_flags(config, x: Inputs):

@@ -101,14 +101,13 @@ from acs_jax.filter.alignment import align_update
 from acs_jax.filter.config import FilterConfig
 from acs_jax.filter.correct import correct, hold_measurements, measure
 from acs_jax.filter.inputs import Inputs
-from acs_jax.filter.ops import Coeffs, clip_flags, coefficients, renormalize, saturate
+from acs_jax.filter.ops import GYR_CLIP_STD, Coeffs, clip_flags, coefficients, renormalize, saturate
 from acs_jax.filter.params import FilterParams
 from acs_jax.filter.propagate import propagate
 from acs_jax.filter.state import Attitude, Interval, LowPass, Output, State
 
 __all__ = ["step", "schedule_tick"]
 
-GYR_CLIP_STD = 10.0  # a clipped gyro's unknown excess rate, as a standard deviation in units of its range
 
 
 def schedule_tick(config: FilterConfig, phase):
