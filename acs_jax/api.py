@@ -566,30 +566,6 @@ class Estimate:
         return ("quat", "rpy", "rpy_deg", "t", "frame", "used_mag", "backend")
 
 
-_S = 0.7071067811865476  # q_(ENU→NED) = (0, 1/√2, 1/√2, 0) (acs_jax.rotation.Q_ENU_TO_NED)
-
-
-def _enu_to_ned(q: np.ndarray) -> np.ndarray:
-    """``q_(ENU→NED) ⊗ q`` (float64; NumPy only, so the C path never imports JAX)."""
-    w, x, y, z = np.moveaxis(q, -1, 0)
-    return np.stack([-_S * (x + y), _S * (w + z), _S * (w - z), _S * (y - x)], axis=-1)
-
-
-def _ned_to_enu(q: np.ndarray) -> np.ndarray:
-    """``q_(ENU→NED)* ⊗ q`` (float64, NumPy only)."""
-    w, x, y, z = np.moveaxis(np.asarray(q, np.float64), -1, 0)
-    return np.stack([_S * (x + y), -_S * (w + z), _S * (z - w), _S * (x - y)], axis=-1)
-
-
-def _to_rpy(q: np.ndarray) -> np.ndarray:
-    """Roll, pitch, yaw (rad) of ``R = Rz(ψ) Ry(θ) Rx(φ)``, as :func:`acs_jax.io.quat_np.to_rpy`."""
-    w, x, y, z = np.moveaxis(q, -1, 0)
-    r00 = 1 - 2 * (y * y + z * z)
-    r10 = 2 * (x * y + w * z)
-    r20 = 2 * (x * z - w * y)
-    r21 = 2 * (y * z + w * x)
-    r22 = 1 - 2 * (x * x + y * y)
-    return np.stack([np.arctan2(r21, r22), np.arctan2(-r20, np.hypot(r00, r10)), np.arctan2(r10, r00)], axis=-1)
 
 
 def attitude_in_frame(q_enu: np.ndarray, frame: str = "enu") -> tuple[np.ndarray, np.ndarray]:
@@ -597,11 +573,13 @@ def attitude_in_frame(q_enu: np.ndarray, frame: str = "enu") -> tuple[np.ndarray
     results in the dtype of ``q_enu``."""
     if frame not in ("enu", "ned"):
         raise ValueError(f"frame must be 'enu' or 'ned', got {frame!r}")
+    from acs_jax.io.quat_np import enu_to_ned, to_rpy
+
     q = np.asarray(q_enu, np.float64)
     if frame == "ned":
-        q = _enu_to_ned(q)
+        q = enu_to_ned(q)
     dt = np.asarray(q_enu).dtype
-    return q.astype(dt), _to_rpy(q).astype(dt)
+    return q.astype(dt), to_rpy(q).astype(dt)
 
 
 def _as_array(name: str, a, n: int | None, width: int | None):

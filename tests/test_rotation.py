@@ -135,3 +135,19 @@ def test_vmap_and_jit():
     v = jnp.asarray(RNG.normal(size=(10, 3)))
     a = jax.jit(jax.vmap(R.quat_rotate))(q, v)
     np.testing.assert_allclose(np.asarray(a), np.asarray(R.quat_rotate(q, v)), atol=1e-12)
+
+
+def test_numpy_frame_constant_matches_and_imports_no_jax():
+    """io.quat_np keeps its own copy of the ENU→NED rotation (the C path imports no JAX)."""
+    import subprocess
+    import sys
+
+    from acs_jax import rotation
+    from acs_jax.io import quat_np
+
+    np.testing.assert_array_equal(np.asarray(quat_np.Q_ENU_TO_NED), np.asarray(rotation.Q_ENU_TO_NED))
+    q = np.array([[0.9, 0.1, -0.3, 0.2]]) / np.linalg.norm([0.9, 0.1, -0.3, 0.2])
+    np.testing.assert_allclose(quat_np.ned_to_enu(quat_np.enu_to_ned(q)), q, atol=1e-15)
+    r = subprocess.run([sys.executable, "-c", "import sys, acs_jax.io.quat_np, acs_jax.api; print('jax' in sys.modules)"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and r.stdout.strip() == "False", r.stdout + r.stderr

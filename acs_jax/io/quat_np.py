@@ -1,4 +1,4 @@
-"""Float64 NumPy quaternion helpers for file output (JAX runs float32 by default here).
+"""Float64 NumPy quaternion helpers for file output and the C path (no JAX imported).
 
 Same conventions as :mod:`acs_jax.rotation`: ``(w, x, y, z)``, Hamilton, body→earth,
 ``R = Rz(ψ) Ry(θ) Rx(φ)``.
@@ -6,11 +6,15 @@ Same conventions as :mod:`acs_jax.rotation`: ``(w, x, y, z)``, Hamilton, body→
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from acs_jax.rotation import Q_ENU_TO_NED
+__all__ = ["qmul", "enu_to_ned", "ned_to_enu", "to_rpy", "Q_ENU_TO_NED"]
 
-__all__ = ["qmul", "enu_to_ned", "ned_to_enu", "to_rpy"]
+# the rotation ENU -> NED (x <-> y, z -> -z), as acs_jax.rotation.Q_ENU_TO_NED (NumPy only
+# here, so the C path of acs_jax.api imports no JAX; tests/test_rotation.py checks they agree)
+Q_ENU_TO_NED = (0.0, math.sqrt(0.5), math.sqrt(0.5), 0.0)
 
 
 def qmul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
