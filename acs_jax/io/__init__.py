@@ -7,6 +7,8 @@ The names load on first use (PEP 562), so a NumPy-only module of this package
 
 import importlib
 
+from acs_jax.io.validate import validate  # NumPy only; eager: the function shadows its module's name
+
 __all__ = [
     "load_broad", "load_csv", "save_csv", "read_mapping", "load_npz", "save_npz", "load_recording", "save_recording",
     "FORMATS", "preset_paths", "validate",
@@ -14,7 +16,7 @@ __all__ = [
 
 _WHERE = {"load_broad": "broad", "load_csv": "csv", "read_mapping": "csv", "save_csv": "csv", "load_npz": "npz",
           "save_npz": "npz", "FORMATS": "registry", "load_recording": "registry", "preset_paths": "registry",
-          "save_recording": "registry", "validate": "validate"}
+          "save_recording": "registry"}
 
 
 def __getattr__(name):
