@@ -371,3 +371,25 @@ def test_estimate_cli_refuses_a_parameter_file_without_filter_table(tmp_path):
     assert r.returncode != 0
     assert len(err) == 1 and "bad.toml" in err[0] and "fliter" in err[0], r.stderr
     assert not out.exists()
+
+
+def test_an_invalid_sample_holds_every_output_and_reports_no_rest():
+    """A NaN sample mid-run (D6): q, gates and bias equal the sample before; rest is 0
+    (an invalid sample says nothing about rest) while the neighbours are at rest."""
+    import dataclasses as dc
+
+    from acs_jax.io import load_recording
+
+    rec = load_recording(FIXTURES / "broad_02_excerpt.hdf5")
+    k = 80  # at rest in this excerpt
+    gyr = np.array(rec.gyr)
+    gyr[k] = np.nan
+    x = to_inputs(dc.replace(rec, gyr=gyr))
+    out = run(P, FilterConfig(correct_every=1), x, reducer=Outputs())
+    ref = run(P, FilterConfig(correct_every=1), to_inputs(rec), reducer=Outputs())
+    for name in ("q", "acc_gate", "mag_gate", "bias"):
+        a = np.asarray(getattr(out, name))
+        np.testing.assert_array_equal(a[k], a[k - 1], err_msg=name)
+        np.testing.assert_array_equal(a[:k], np.asarray(getattr(ref, name))[:k], err_msg=name)
+    rest = np.asarray(out.rest)
+    assert rest[k] == 0.0 and rest[k - 1] > 0.9 and float(np.asarray(ref.rest)[k]) > 0.9

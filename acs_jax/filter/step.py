@@ -205,7 +205,8 @@ def step(
         q=new.att.q,
         acc_gate=jnp.where(state.aligned, new.gates.acc, zero),
         mag_gate=jnp.where(state.aligned, new.gates.mag, zero),
-        rest=jnp.where(state.aligned, prop.rest_gyr * new.since.rest_acc, zero),
+        # (an invalid sample says nothing about rest: 0)
+        rest=jnp.where(state.aligned & sample.valid, prop.rest_gyr * new.since.rest_acc, zero),
         bias=new.att.bias,
         clipped=_clip_code(clip_g, clip_a, clip_m, zero),
     )
