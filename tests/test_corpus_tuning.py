@@ -1,0 +1,175 @@
+"""Corpus tuning (acs_jax.tune.corpus, acs_jax.tune.multi): the multi-part loss is the weighted
+mean of independently computed single-part losses, its gradient matches central finite
+differences, early stopping keeps the best-validation parameters, the held-out group never
+enters a fold's training, the sim training seeds are not the benchmark's, and the Rasteiro
+pre-alignment undoes a known constant misalignment."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from acs_jax.filter.config import FilterConfig
+from acs_jax.filter.params import FilterParams
+from acs_jax.tune.corpus import CorpusPart, align_reference, source_of, split_sources, training_parts
+from acs_jax.tune.free import FreeSet
+from acs_jax.tune.losses import LossSpec
+from acs_jax.tune.multi import CorpusTrainer, PartData, part_data
+from acs_jax.tune.objective import dataset_loss, make_data
+from acs_jax.tune.synthetic import synthetic_recording
+from acs_jax.tune.train import TrainSettings
+
+FREE = FreeSet(("gyr_noise", "acc_noise", "mag_noise"))
+SPEC = LossSpec(w_total=1.0, reduce="rmse")
+CHUNK = 32
+
+
+@pytest.fixture(scope="module")
+def x64():
+    """float64 for this module's tests only (restored at teardown)."""
+    ctx = jax.enable_x64(True)
+    ctx.__enter__()
+    yield
+    ctx.__exit__(None, None, None)
+
+
+def _part(rate, seeds, name, val_seeds=(), seconds=8.0, seg_len=None):
+    recs = [synthetic_recording(seconds, rate, seed=s, name=f"{name}_s{s}@{rate:.0f}Hz") for s in seeds]
+    val = [synthetic_recording(seconds, rate, seed=s, name=f"{name}_s{s}@{rate:.0f}Hz") for s in val_seeds]
+    n = max(r.n for r in recs + val)
+    seg = seg_len or int(-(-n // CHUNK) * CHUNK)  # one window per recording: the exact loss
+    return CorpusPart(name, rate, recs, val, seg)
+
+
+def _pd(part, weight, dtype):
+    recs = [*part.train, *part.val]
+    length = max(r.n for r in recs)
+    cfg = FilterConfig.shipped().replace(dtype="float64").for_rate(part.rate_hz)
+    tr = make_data(part.train, part.seg_len, dtype=dtype, length=length)
+    va = make_data(part.val, part.seg_len, dtype=dtype, length=length) if part.val else None
+    return PartData(part.name, tr, va, cfg, part.seg_len, weight)
+
+
+@pytest.fixture(scope="module")
+def two_parts(x64):
+    a = _part(50.0, (0, 1), "A", val_seeds=(5,))
+    b = _part(100.0, (2,), "B", val_seeds=(6,))
+    return a, b, [_pd(a, 1.0, jnp.float64), _pd(b, 3.0, jnp.float64)]
+
+
+def _trainer(parts, **kw):
+    s = TrainSettings(chunk=CHUNK, **({"steps": 2, "eval_every": 1, "patience": 10} | kw))
+    return CorpusTrainer(FilterParams.default(jnp.float64), FREE, parts, SPEC, s)
+
+
+def test_loss_is_the_weighted_mean_of_independent_part_losses(two_parts):
+    _, _, parts = two_parts
+    tr = _trainer(parts)
+    assert tr.parts[0].config.samples_per_correction == 2 and tr.parts[1].config.samples_per_correction == 4
+    theta = tr.theta0()
+    theta["filter"]["gyr_noise"] = theta["filter"]["gyr_noise"] + 0.3
+    _, starts = tr.evaluate(theta)
+    total, _, _, per = tr.loss_grad(theta, 1, starts)
+    # independently: the whole-recording loss of each part (one window per recording, so the
+    # truncated window loss is the exact one), combined with weights 1 : 3
+    p = FREE.merge(theta, FilterParams.default(jnp.float64), None)[0]
+    ind = [float(dataset_loss(p, pd.config, None, pd.train, SPEC, CHUNK)[0]) for pd in parts]
+    np.testing.assert_allclose(per, ind, rtol=1e-9)
+    np.testing.assert_allclose(total, (1.0 * ind[0] + 3.0 * ind[1]) / 4.0, rtol=1e-9)
+    assert abs(ind[0] - ind[1]) > 1e-4  # the weights matter
+
+
+def test_gradient_matches_central_differences(two_parts):
+    _, _, parts = two_parts
+    tr = _trainer(parts)
+    theta = tr.theta0()
+    _, starts = tr.evaluate(theta)
+    _, g, _, _ = tr.loss_grad(theta, 1, starts)
+    for name in ("gyr_noise", "acc_noise"):
+        h = 1e-5
+
+        def at(d):
+            th = jax.tree.map(lambda a: a, theta)
+            th["filter"] = dict(theta["filter"], **{name: theta["filter"][name] + d})
+            return tr.loss_grad(th, 1, starts)[0]
+
+        fd = (at(h) - at(-h)) / (2 * h)
+        an = float(g["filter"][name])
+        assert abs(an) > 1e-6, name
+        np.testing.assert_allclose(an, fd, rtol=2e-3, atol=1e-9, err_msg=name)
+
+
+def test_early_stopping_keeps_the_best_validation_parameters(two_parts):
+    _, _, parts = two_parts
+    # a large rate: some evaluations get worse; the kept θ is the one of the lowest validation loss
+    res = _trainer(parts, steps=4, lr=0.8, eval_every=1, patience=2, lr_final=1.0).fit()
+    sels = [h["sel"] for h in res.history]
+    best = int(np.argmin(sels))
+    assert res.best_step == res.history[best]["step"]
+    tr = _trainer(parts)
+    p = tr.params_of(res.theta)
+    for n, v in res.history[best]["params"].items():
+        assert float(p.value(n)) == pytest.approx(v, rel=1e-12)
+    assert all(h["val"] is not None for h in res.history)  # selection on validation, not training
+    # no improvement at all (lr 0): stops after `patience` evaluations, keeps the start values
+    res0 = _trainer(parts, steps=10, lr=0.0, eval_every=1, patience=2).fit()
+    assert res0.stopped_early and res0.steps_done == 2 and res0.best_step == 0
+    for n in FREE.filter:
+        assert float(tr.params_of(res0.theta).value(n)) == pytest.approx(float(FilterParams.default().value(n)), rel=1e-6)
+
+
+def test_held_out_group_never_enters_training(two_parts, x64):
+    a, b, _ = two_parts
+    c = _part(50.0, (7,), "C", val_seeds=(8,))
+    groups = {"A": [a], "B": [b], "C": [c]}
+    for held in ("A", "B", "C"):
+        parts = training_parts(groups, held)
+        tr = _trainer([part_data(p, FilterConfig.shipped().replace(dtype="float64")) for p in parts])
+        seen = {n for t in tr.trainers for n in (*t.train.names, *(t.val.names if t.val is not None else ()))}
+        held_names = {r.name for p in groups[held] for r in (*p.train, *p.val)}
+        assert seen and not (seen & held_names)
+        assert seen == {r.name for g, ps in groups.items() if g != held for p in ps for r in (*p.train, *p.val)}
+    assert len(training_parts(groups, None)) == 3
+    with pytest.raises(KeyError):
+        training_parts(groups, "D")
+
+
+def test_split_by_source_keeps_rates_together():
+    recs = [synthetic_recording(2.0, 50.0, seed=s, name=f"t{s}") for s in range(8)]
+    recs += [r.replace(name=f"{r.name}@25Hz") for r in recs]
+    tr, va = split_sources(recs, every=4)
+    assert len(va) == 4 and len(tr) == 12
+    assert not ({source_of(r.name) for r in tr} & {source_of(r.name) for r in va})
+
+
+def test_sim_training_seeds_are_not_the_benchmarks():
+    from acs_jax.sim.disturbances import disturbance_recordings
+    from acs_jax.tune.corpus import TRAIN_SEEDS
+
+    assert not set(TRAIN_SEEDS) & {0, 1, 2}
+    bench = disturbance_recordings((0,), (50.0,), 8.0, ("field_step",))[0][0]
+    train = disturbance_recordings(TRAIN_SEEDS[:1], (50.0,), 8.0, ("field_step",))[0][0]
+    assert bench.name != train.name
+    assert np.max(np.abs(bench.gyr - train.gyr)) > 0.1  # another motion and another unit
+
+
+def _qmul(p, q):
+    from acs_jax.tune.corpus import _qmul as m
+
+    return m(np.asarray(p, float), np.asarray(q, float))
+
+
+def test_align_reference_undoes_a_constant_misalignment():
+    rec = synthetic_recording(20.0, 50.0, seed=3)
+    q = rec.quat_ref
+    E = np.array([np.cos(0.6), 0, 0, np.sin(0.6)])  # 69° about the vertical
+    ax = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+    S = np.concatenate([[np.cos(0.04)], np.sin(0.04) * ax])  # 4.6° mounting
+    Sc = S * np.array([1, -1, -1, -1])
+    robot = _qmul(_qmul(np.broadcast_to(E, q.shape), q), np.broadcast_to(Sc, q.shape))  # q_ref = E q S⁻¹
+    out = align_reference(rec.replace(quat_ref=robot), q)
+    dots = np.abs(np.sum(out.quat_ref * q, axis=1))
+    assert np.min(dots) > 1 - 1e-9
+    np.testing.assert_allclose(np.abs(out.extras["align_E"] @ E), 1.0, atol=1e-9)
