@@ -53,7 +53,7 @@ from acs_jax.calibration.model import Correction, correct_acc, correct_mag
 from acs_jax.filter.inputs import Inputs
 from acs_jax.filter.ops import REST_SHARPNESS, alpha, correction_coefficients, hermite_step, mtv, mv, norm3, smooth_step, tilt_vec
 from acs_jax.filter.params import FilterParams
-from acs_jax.filter.propagate import Propagated
+from acs_jax.filter.propagate import Propagated, interval_mean
 from acs_jax.filter.state import Attitude, Gates, LowPass, MagRefs, State
 from acs_jax.rotation import quat_exp_small, quat_mul, quat_normalize, quat_to_matrix
 
@@ -85,14 +85,14 @@ def measure(p: FilterParams, state: State, prop: Propagated, x: Inputs, corr: Co
     def lp(y, v, cutoff_hz):
         return jnp.where(first, v, y + alpha(cutoff_hz, dt_c) * (v - y))
 
-    return _calibrate(corr, lp(state.lp.acc, prop.acc_mean, p.lp_acc_hz), lp(state.lp.mag, x.mag, p.lp_mag_hz), x.temp)
+    return _calibrate(corr, lp(state.lp.acc, interval_mean(prop.since), p.lp_acc_hz), lp(state.lp.mag, x.mag, p.lp_mag_hz), x.temp)
 
 
 def hold_measurements(state: State, prop: Propagated, x: Inputs, corr: Correction | None) -> Measured:
     """:func:`measure` between corrections of an aligned filter: only a first sample (a start
     from a given ``q0``) touches the low-passes."""
-    first = ~state.started
-    return _calibrate(corr, jnp.where(first, prop.acc_mean, state.lp.acc), jnp.where(first, x.mag, state.lp.mag), x.temp)
+    first = ~state.started  # (a first sample is an interval of one: its mean is the sample, interval_mean)
+    return _calibrate(corr, jnp.where(first, x.acc, state.lp.acc), jnp.where(first, x.mag, state.lp.mag), x.temp)
 
 
 class TiltResult(eqx.Module):

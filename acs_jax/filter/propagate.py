@@ -35,7 +35,7 @@ from acs_jax.filter.params import FilterParams
 from acs_jax.filter.state import Interval, State
 from acs_jax.rotation import quat_exp_small, quat_mul
 
-__all__ = ["Propagated", "propagate"]
+__all__ = ["Propagated", "propagate", "interval_mean"]
 
 
 class Propagated(eqx.Module):
@@ -46,7 +46,6 @@ class Propagated(eqx.Module):
     gyr: Float[Array, "3"]  # low-passed, calibrated gyro, rad/s
     rest_gyr: Float[Array, ""]  # gyro factor of the rest weight, [0, 1]
     since: Interval  # interval sums including this sample
-    acc_mean: Float[Array, "3"]  # ā: rotation-compensated interval mean of the accelerometer, m/s²
 
 
 def propagate(p: FilterParams, state: State, x: Inputs, c: Coeffs, corr: Correction | None, acc_clip=None,
@@ -68,10 +67,17 @@ def propagate(p: FilterParams, state: State, x: Inputs, c: Coeffs, corr: Correct
     phi = s.phi + r_step
     acc_sum = s.acc_sum + x.acc
     acc_x = s.acc_x + cross(phi, x.acc)
-    acc_mean = (acc_sum + (acc_x - cross(phi, acc_sum))) * (1.0 / n)
     def flag(old, new):
         return old if new is None else jnp.maximum(old, new.astype(old.dtype))
 
     since = Interval(n=n, dt=s.dt + x.dt, phi=phi, acc_sum=acc_sum, acc_x=acc_x, rest_acc=s.rest_acc,
                      acc_clip=flag(s.acc_clip, acc_clip), gyr_clip=flag(s.gyr_clip, gyr_clip))
-    return Propagated(q_p=q_p, lp_gyr=lp_gyr, gyr=gyr, rest_gyr=rest_gyr, since=since, acc_mean=acc_mean)
+    return Propagated(q_p=q_p, lp_gyr=lp_gyr, gyr=gyr, rest_gyr=rest_gyr, since=since)
+
+
+def interval_mean(since: Interval) -> Float[Array, "3"]:
+    """``ā = (S_a + (S_x − φ_n × S_a)) / n``: the rotation-compensated interval mean of the
+    accelerometer in the frame of the interval's last sample, m/s² (computed only where a
+    correction or the alignment reads it; for an interval of one sample it is that sample
+    exactly: ``S_x`` and ``φ × S_a`` are then the same product)."""
+    return (since.acc_sum + (since.acc_x - cross(since.phi, since.acc_sum))) * (1.0 / since.n)

@@ -166,7 +166,7 @@ def step(
     def corrected(_):
         m = measure(p, state, prop, sample, corr)
         att, lp, refs, gates, rest_acc = correct(p, state, prop, m, use_mag, clip_a is not None, clip_m, clip_g is not None)
-        z, z3 = jnp.zeros_like(t_new), jnp.zeros_like(prop.acc_mean)
+        z, z3 = jnp.zeros_like(t_new), jnp.zeros_like(prop.since.acc_sum)
         since = Interval(n=z, dt=z, phi=z3, acc_sum=z3, acc_x=z3, rest_acc=rest_acc, acc_clip=z, gyr_clip=z)
         return held(State(att=att, lp=lp, mag_ref=refs, since=since, gates=gates, align=state.align, t=t_new,
                           phase=phase, aligned=state.aligned, started=jnp.asarray(True)))
