@@ -3,15 +3,17 @@
 Groups (coarse, so that the run fits a 2-core CPU; :mod:`acs_jax.tune.corpus`):
 
 * ``BROAD``: the 21 trials at 286 Hz and decimated by 3 (95 Hz), two parts (one schedule each);
-* ``Rasteiro``: the raw 9-axis files resampled to 100 Hz, reference pre-aligned per trial on
-  VQF offline's 9D output (:func:`acs_jax.tune.corpus.align_reference`);
+* ``Rasteiro``: the raw 9-axis files of the slow runs (eV50p, V_300) resampled to 100 Hz, reference
+  pre-aligned per trial on VQF offline's 9D output (:func:`acs_jax.tune.corpus.align_reference`);
 * ``sim``: the four simulated disturbance scenarios at 50 and 100 Hz, seeds 100, 101 (training)
   and 200 (validation) — never the benchmark's seeds 0, 1, 2.
 
 Inside every training group, every 4th source trial (sim: seed 200) is an inner validation
 set: early stopping selects on it, never on the held-out group. The loss is the mean of the
-groups' losses (each group's weight split evenly over its parts) plus ``λ Σ (θ − θ₀)²``
-towards the defaults (:class:`acs_jax.tune.multi.CorpusTrainer`).
+groups' losses, each relative to its value at the defaults (``relative=True``: a group with large
+errors, such as Rasteiro's against its robot reference, weighs no more than BROAD), each group's
+weight split evenly over its parts, plus ``λ Σ (θ − θ₀)²`` towards the defaults
+(:class:`acs_jax.tune.multi.CorpusTrainer`).
 
 For each group G: tune on the other groups, then run the defaults, the tuned set and VQF online
 on G's *benchmark* trials (``benchmarks/generalisation.py``'s builders: full-length BROAD at
@@ -50,6 +52,9 @@ FREE_9D = ("gyr_noise", "acc_noise", "acc_lp_earth_hz", "acc_lp_earth_damping", 
            "bias_noise", "bias_rest_noise", "bias_motion_gain", "rest_gyr_threshold", "init_tilt_std", "init_yaw_std")
 FREE_6D = tuple(n for n in FREE_9D if not n.startswith("mag_") and n != "init_yaw_std")
 GROUPS = ("BROAD", "Rasteiro", "sim")
+# Rasteiro trains on its slow runs only (README: the 500-1500 mm/s runs' 15 Hz reference matches the gyro
+# poorly); as a held-out group it is judged on all 58 files, slow and fast apart
+RASTEIRO_TRAIN_SPEEDS = ("eV50p", "V_300")
 
 
 def log(msg):
@@ -74,7 +79,7 @@ def build_corpus(quick: bool):
     else:
         b = C.broad_recordings(root)
         broad = [C.broad_part(b, 1), C.broad_part(b, 3)]
-        ras = [r for r, _ in C.rasteiro_recordings(root)]
+        ras = [r for r, _ in C.rasteiro_recordings(root, speeds=RASTEIRO_TRAIN_SPEEDS)]
         sims = [C.sim_part(50.0, val_seeds=(200,)), C.sim_part(100.0, val_seeds=(200,))]
         every = 4
     # Rasteiro's reference pre-aligned on VQF offline's 9D output (independent of our parameters)
@@ -105,9 +110,9 @@ def eval_trials(quick: bool, seeds: int):
     b = [r for r, _ in G.broad_trials(quick)]
     if quick:
         b = [r.slice(0, 286 * 40) for r in b[:2]]
-    ras = [r for r, _ in G.rasteiro_trials(quick)]
+    ras = G.rasteiro_trials(quick)
     if quick:
-        ras = ras[:2]
+        ras = ras[:2] + ras[-2:]
     if quick:
         from acs_jax.sim.disturbances import disturbance_recordings
 
@@ -115,14 +120,15 @@ def eval_trials(quick: bool, seeds: int):
     else:
         sim = [r for r, _ in G.sim_trials(False, seeds)]
     out = {"BROAD@286Hz": (b, False), "BROAD@48Hz": ([decimate(r, 6) for r in b], False),
-           "Rasteiro": (ras, True)}
+           "Rasteiro slow": ([r for r, g in ras if g[0].endswith("/slow")], True),
+           "Rasteiro fast": ([r for r, g in ras if g[0].endswith("/fast")], True)}
     for rate in sorted({round(r.sample_rate) for r in sim}):
         out[f"sim@{rate}Hz"] = ([r for r in sim if round(r.sample_rate) == rate], False)
     return out
 
 
 def eval_groups_of(group: str, names) -> list[str]:
-    return [n for n in names if n.split("@")[0] == group]
+    return [n for n in names if n.split("@")[0].split(" ")[0] == group]
 
 
 def run_ours(params, config, rec, use_mag):
@@ -171,7 +177,7 @@ def fit(groups, held: str | None, use_mag: bool, args, parts_cache: dict):
     s = TrainSettings(steps=args.steps, lr=args.lr, lr_final=0.1, clip=1.0, seed=0, chunk=64,
                       eval_every=args.eval_every, patience=args.patience, use_mag=use_mag,
                       prior_weight=args.prior_weight)
-    tr = CorpusTrainer(FilterParams.default(), free, parts, spec, s)
+    tr = CorpusTrainer(FilterParams.default(), free, parts, spec, s, relative=True)
     res = tr.fit(log=log)
     return tr, res
 
@@ -230,6 +236,8 @@ def main(argv=None):
     json_path = Path(args.json) if args.json else ((tmp / "corpus_tuning.json") if tmp else
                                                   ROOT / "benchmarks" / "results" / "corpus_tuning.json")
     t_start = time.perf_counter()
+    global REV
+    REV = _revision()  # at the start: the filter code this run imports
     import jax
 
     # compiled steps are kept between runs (the per-part gradients take ~1 min each to compile on 2 cores)
@@ -290,7 +298,7 @@ def main(argv=None):
         mach = machine()
     except Exception:
         mach = platform.processor()
-    rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    rev = REV
     out.update({"commit": rev, "date": datetime.now(timezone.utc).isoformat(timespec="seconds"), "machine": mach,
                 "platform": platform.platform(),
                 "command": "python benchmarks/corpus_tuning.py " + " ".join(argv if argv is not None else sys.argv[1:]),
@@ -305,6 +313,17 @@ def main(argv=None):
         json.dump(out, f, indent=1, default=float)
     log(f"total {seconds:.0f} s; wrote {json_path}")
     return out
+
+
+REV = "unknown"
+
+
+def _revision() -> str:
+    """Commit, and whether the working tree's filter code or defaults differ from it (other work in progress)."""
+    rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    dirty = subprocess.run(["git", "diff", "--stat", "HEAD", "--", "acs_jax/filter", "configs/default.toml"], cwd=ROOT,
+                           capture_output=True, text=True).stdout.strip()
+    return rev + (f" (working tree differs in the filter: {dirty.splitlines()[-1].strip()})" if dirty else "")
 
 
 def _judged(fig, use_mag):

@@ -79,6 +79,13 @@ def test_loss_is_the_weighted_mean_of_independent_part_losses(two_parts):
     np.testing.assert_allclose(per, ind, rtol=1e-9)
     np.testing.assert_allclose(total, (1.0 * ind[0] + 3.0 * ind[1]) / 4.0, rtol=1e-9)
     assert abs(ind[0] - ind[1]) > 1e-4  # the weights matter
+    # relative: each part divided by its exact loss at θ₀, so the loss at θ₀ is exactly 1
+    rows0, starts0 = tr.evaluate(tr.theta0())
+    tr.set_scales(rows0)
+    rel0 = tr.loss_grad(tr.theta0(), 1, starts0)[0]
+    np.testing.assert_allclose(rel0, 1.0, rtol=1e-6)
+    rel = tr.loss_grad(theta, 1, starts)[0]
+    np.testing.assert_allclose(rel, (1.0 * ind[0] / tr.scale[0] + 3.0 * ind[1] / tr.scale[1]) / 4.0, rtol=1e-9)
 
 
 def test_gradient_matches_central_differences(two_parts):

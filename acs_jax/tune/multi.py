@@ -9,6 +9,8 @@ the parts' mini-batch losses plus the pull towards the prior θ₀ (the start va
 
     L(θ) = Σ_p w_p L_p(θ) / Σ_p w_p  +  λ Σ_i (θ_i − θ₀,i)²
 
+(with ``relative=True`` each ``L_p`` is divided by its exact value at θ₀, so the data term is
+a weighted mean of relative changes and a part with large errors does not outweigh the rest),
 where ``L_p`` is :func:`acs_jax.tune.segments.segment_loss` on part ``p``'s windows of that
 step (warm-started, truncated back-propagation: see :mod:`acs_jax.tune.segments`). Its
 gradient is the same weighted mean of the parts' gradients, each computed by one jitted
@@ -101,7 +103,8 @@ class CorpusTrainer:
     ``chunk``, ``seed`` and ``use_mag``; each part's window length and windows per step come
     from its :class:`PartData`."""
 
-    def __init__(self, params, free: FreeSet, parts: Sequence[PartData], spec: LossSpec, settings: TrainSettings):
+    def __init__(self, params, free: FreeSet, parts: Sequence[PartData], spec: LossSpec, settings: TrainSettings,
+                 relative: bool = False):
         if not parts:
             raise ValueError("no parts to tune on")
         self.base_params, self.free, self.spec, self.s = params, free, spec, settings
@@ -115,6 +118,11 @@ class CorpusTrainer:
         if np.any(w < 0) or w.sum() <= 0:
             raise ValueError(f"part weights must be >= 0 with a positive sum, got {w}")
         self.weights = w / w.sum()
+        # relative=True: every part's loss and selection value are divided by their values at θ₀
+        # (set by fit), so a group with large errors (a poor reference) weighs as much as one with small
+        self.relative = bool(relative)
+        self.scale = np.ones(len(self.parts))
+        self.val_scale = np.ones(len(self.parts))
         self.comp = self.trainers[0].comp
         self._opt_args = (settings.lr, settings.clip, settings.lr_final, settings.steps)
         self.opt = _optimizer(*self._opt_args)
@@ -135,7 +143,7 @@ class CorpusTrainer:
     def loss_grad(self, theta, step: int, starts: list):
         """The corpus loss of step ``step`` (data term only, no prior), its gradient, new starts, per-part losses."""
         total, grad, new, per = 0.0, None, [], []
-        for i, (t, wp) in enumerate(zip(self.trainers, self.weights)):
+        for i, (t, wp) in enumerate(zip(self.trainers, self.weights / self.scale)):
             idx, w = t.batch(step)
             loss, g, st = self.part_loss_grad(i, theta, idx, starts[i], w)
             per.append(float(loss))
@@ -159,6 +167,15 @@ class CorpusTrainer:
             starts.append(st)
         return rows, starts
 
+    def set_scales(self, rows):
+        """Divide each part's loss by its exact training loss at θ₀ and its validation value by
+        the validation value at θ₀ (``rows`` of :meth:`evaluate` at θ₀): the corpus loss is then
+        ``Σ w_p L_p(θ) / L_p(θ₀)``, a mean of relative changes (1 at the start)."""
+        self.scale = np.array([max(float(r[1]), 1e-12) for r in rows])
+        if self.spec.reduce == "rmse":  # Trainer.evaluate reports degrees; the step's loss is in radians
+            self.scale = np.deg2rad(self.scale)
+        self.val_scale = np.array([max(float(r[3]), 1e-12) if r[3] is not None else 1.0 for r in rows])
+
     def _selection(self, rows) -> tuple[float, float, float | None]:
         """(selection value, weighted train figure, weighted val figure) of an evaluation."""
         c = self.comp
@@ -167,10 +184,10 @@ class CorpusTrainer:
         if any(has_val):
             wv = np.array([w if h else 0.0 for w, h in zip(self.weights, has_val)])
             wv = wv / wv.sum()
-            sel = float(sum(w * r[3] for w, r in zip(wv, rows) if r[3] is not None))
+            sel = float(sum(w * r[3] / v for w, r, v in zip(wv, rows, self.val_scale) if r[3] is not None))
             va = float(sum(w * r[2][:, c].mean() for w, r in zip(wv, rows) if r[2] is not None))
         else:
-            sel = float(sum(w * r[1] for w, r in zip(self.weights, rows)))
+            sel = float(sum(w * r[1] / v for w, r, v in zip(self.weights, rows, self.scale)))
             va = None
         return sel, tr, va
 
@@ -181,6 +198,8 @@ class CorpusTrainer:
         theta = theta0 = self.theta0()
         opt_state = self.opt.init(theta)
         rows, starts = self.evaluate(theta)
+        if self.relative:
+            self.set_scales(rows)
         best = {"theta": theta, "step": 0, "sel": float("inf"), "bad": 0}
         history: list = []
         best = self._record(0, theta, rows, float("nan"), best, history, log)
