@@ -120,6 +120,7 @@ void acs_align_step(acs_state *s, const float a[3], const float m[3])
             s->mag_gate = 0.0f;
             s->acc_clip = 0;
             s->gyr_clip = 0;
+            s->mag_clip = 0;
             acs_interval_clear(s);
             s->aligned = 1;
         }

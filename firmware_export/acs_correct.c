@@ -228,12 +228,13 @@ void acs_correct(acs_state *restrict s, const acs_propagation *restrict p, const
 
     p_tilt = tilt_update(s, r, a, dev, dt_c, inv_dt, p_tilt, &tx, &ty);
     if (s->use_mag) {
-        tz = heading_update(s, r, m, tx, ty, dt_c, inv_dt, &p_yaw, (s->clipped >> 2) & 1u);
+        tz = heading_update(s, r, m, tx, ty, dt_c, inv_dt, &p_yaw, s->mag_clip);
     } else {
         s->mag_gate = 0.0f;
     }
     s->acc_clip = 0; /* the interval's flags are spent */
     s->gyr_clip = 0;
+    s->mag_clip = 0;
 
     /* ---- both corrections: q = normalize(exp_small(theta) (x) q_p), theta = (tx, ty, tz) */
     acs_exp_small_ws((tx * tx + ty * ty) + tz * tz, &dw, &sc);

@@ -13,7 +13,7 @@
  * getter only).
  *
  * Multi-rate (settings.correct_every = N, core.step): an update between corrections does
- * the gyro path (acs_inputs_fast, acs_propagate) and adds the accelerometer to the interval
+ * the gyro path (acs_inputs_fast, acs_propagate) and adds the accelerometer and magnetometer to the interval
  * sums; every N-th also runs the accelerometer and magnetometer paths (acs_inputs_slow)
  * and the corrections (acs_correct). Average cost per update = propagation + correction / N.
  * The step itself has no trigonometry: TRIAD alignment, 4th-order small-angle quaternion
@@ -172,6 +172,7 @@ static void reset(acs_state *s, const acs_settings *settings)
                                  || s->mag_clip_thr < INFINITY);
     s->acc_clip = 0;
     s->gyr_clip = 0;
+    s->mag_clip = 0;
     s->clipped = 0;
     s->aligned = 0;
     s->started = 0;
@@ -237,9 +238,9 @@ void acs_update(acs_state *s, const float gyr[3], const float acc[3], const floa
             }
             acs_renormalize(s, p.q);
         } else {
-            float am[3];
-            acs_interval_mean(s, am);
-            acs_inputs_slow(s, am, mag, use_mag, temp, p.dt_c, first, ac, mc);
+            float am[3], mm[3];
+            acs_interval_mean(s, am, use_mag ? mm : 0);
+            acs_inputs_slow(s, am, use_mag ? mm : mag, use_mag, temp, p.dt_c, first, ac, mc);
             acs_interval_clear(s);
             acs_correct(s, &p, g, ac, mc);
         }

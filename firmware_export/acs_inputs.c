@@ -159,8 +159,8 @@ static unsigned char clip_code(const acs_state *restrict s, const float g[3], co
 const float *acs_inputs_fast(acs_state *restrict s, const float gyr[3], const float acc[3], const float *mag,
                              float *temp, float dt, int first, float g[restrict 3], float abuf[3])
 {
-    float gb[3];
-    const float *gi, *ai;
+    float gb[3], mbuf[3];
+    const float *gi, *ai, *mi = 0;
     const uint32_t key = acs_bits_of(dt);
 
     /* ---- the NaN rule and input saturation (core._saturate): finite inputs never
@@ -170,10 +170,13 @@ const float *acs_inputs_fast(acs_state *restrict s, const float gyr[3], const fl
     if (!gi || !ai || !acs_is_finite_bits(acs_bits_of(*temp))) {
         return 0;
     }
-    /* mag is checked whenever given, used or not, as the JAX checks its (zero-filled) mag */
-    if (mag && (!acs_is_finite_bits(acs_bits_of(mag[0])) || !acs_is_finite_bits(acs_bits_of(mag[1]))
-                    || !acs_is_finite_bits(acs_bits_of(mag[2])))) {
-        return 0;
+    /* mag is checked (and saturated) whenever given, used or not, as the JAX checks its
+     * (zero-filled) mag */
+    if (mag) {
+        mi = sat3(mag, ACS_MAG_MAX, mbuf);
+        if (!mi) {
+            return 0;
+        }
     }
     if (!s->cache_ok || key != s->c_key) {
         if (!acs_is_finite_bits(key)) {
@@ -205,6 +208,13 @@ const float *acs_inputs_fast(acs_state *restrict s, const float gyr[3], const fl
     g[1] = s->lp_gyr[1];
     g[2] = s->lp_gyr[2];
 #endif
+    /* ---- the magnetometer's interval sum (propagate.py: S_m; whenever mag is given: while
+     * aligning it is cleared with the other sums when the alignment ends) */
+    if (mi) {
+        s->mag_sum[0] = s->mag_sum[0] + mi[0];
+        s->mag_sum[1] = s->mag_sum[1] + mi[1];
+        s->mag_sum[2] = s->mag_sum[2] + mi[2];
+    }
     /* ---- clipped readings (only with a sensor range: acs_settings.h; last, so that no
      * load above waits on its stores) */
     if (s->clip_on) {
@@ -220,6 +230,7 @@ const float *acs_inputs_fast(acs_state *restrict s, const float gyr[3], const fl
          * unused, and cleared when the alignment ends, as the JAX never sets them then) */
         s->gyr_clip = (unsigned char)(s->gyr_clip | (c & 1u));
         s->acc_clip = (unsigned char)(s->acc_clip | ((c >> 1) & 1u));
+        s->mag_clip = (unsigned char)(s->mag_clip | ((c >> 2) & 1u));
     }
 
     return ai;

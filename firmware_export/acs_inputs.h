@@ -4,13 +4,13 @@
  *
  * Every sample: the gyro and accelerometer are saturated, the dt coefficients are looked
  * up, the gyro is low-passed and calibrated (acs_inputs_fast). On correction samples (and
- * at every sample while aligning) the accelerometer interval mean and the magnetometer
+ * at every sample while aligning) the accelerometer and magnetometer interval means
  * are low-passed at the correction rate and calibrated (acs_inputs_slow).
  *
  * Clipped readings (issue 16, D9; only with a sensor range in acs_settings): a reading
  * with any |axis| >= ACS_CLIP_FRACTION * range is clipped (s->clipped: 1 gyro + 2 acc +
  * 4 mag); a clipped gyro adds (ACS_GYR_CLIP_STD * gyr_range * dt)^2 to p_tilt and p_yaw
- * before the step, and the interval flags s->gyr_clip / s->acc_clip are raised for the
+ * before the step, and the interval flags s->gyr_clip / s->acc_clip / s->mag_clip are raised for the
  * next correction (acs_correct).
  *
  * NaN rule (issue D6, the same in the JAX): a sample with any non-finite input (gyr, acc,
@@ -33,7 +33,8 @@ extern "C" {
  * saturated accelerometer (acc itself, or abuf holding the clipped copy), with: the dt
  * cache of *s current (s->c_dt the clipped dt), the gyro low-pass advanced (initialised
  * on the first sample), g = the calibrated gyro, *temp clipped to the calibration's range,
- * and, with a sensor range, the clipped code, variances and interval flags updated. */
+ * the saturated magnetometer (when given) added to the interval sum, and, with a sensor range,
+ * the clipped code, variances and interval flags updated. */
 const float *acs_inputs_fast(acs_state *s, const float gyr[3], const float acc[3], const float *mag, float *temp,
                              float dt, int first, float g[3], float abuf[3]);
 

@@ -73,6 +73,9 @@ void acs_propagate(acs_state *restrict s, const float g[restrict 3], const float
     s->acc_x[0] = s->acc_x[0] + (phy * a[2] - phz * a[1]);
     s->acc_x[1] = s->acc_x[1] + (phz * a[0] - phx * a[2]);
     s->acc_x[2] = s->acc_x[2] + (phx * a[1] - phy * a[0]);
+    s->phi_sum[0] = s->phi_sum[0] + phx; /* S_phi, for the magnetometer's mean */
+    s->phi_sum[1] = s->phi_sum[1] + phy;
+    s->phi_sum[2] = s->phi_sum[2] + phz;
     s->n_since = s->n_since + 1u;
     p->dt_c = s->dt_since + dt;
     s->dt_since = p->dt_c;
@@ -87,13 +90,21 @@ void acs_renormalize(acs_state *restrict s, const float qp[restrict 4])
     s->q[3] = qp[3] * k;
 }
 
-void acs_interval_mean(const acs_state *restrict s, float am[restrict 3])
+void acs_interval_mean(const acs_state *restrict s, float am[restrict 3], float *restrict mm)
 {
     const float *ph = s->phi, *sa = s->acc_sum, *sx = s->acc_x;
     const float inv_n = 1.0f / (float)s->n_since;
     am[0] = (sa[0] + (sx[0] - (ph[1] * sa[2] - ph[2] * sa[1]))) * inv_n;
     am[1] = (sa[1] + (sx[1] - (ph[2] * sa[0] - ph[0] * sa[2]))) * inv_n;
     am[2] = (sa[2] + (sx[2] - (ph[0] * sa[1] - ph[1] * sa[0]))) * inv_n;
+    if (mm) { /* m_bar - (phi - S_phi / n) x m_bar, m_bar = S_m / n (propagate.py) */
+        const float b0 = s->mag_sum[0] * inv_n, b1 = s->mag_sum[1] * inv_n, b2 = s->mag_sum[2] * inv_n;
+        const float d0 = ph[0] - s->phi_sum[0] * inv_n, d1 = ph[1] - s->phi_sum[1] * inv_n,
+                    d2 = ph[2] - s->phi_sum[2] * inv_n;
+        mm[0] = b0 - (d1 * b2 - d2 * b1);
+        mm[1] = b1 - (d2 * b0 - d0 * b2);
+        mm[2] = b2 - (d0 * b1 - d1 * b0);
+    }
 }
 
 void acs_interval_clear(acs_state *s)
@@ -106,5 +117,7 @@ void acs_interval_clear(acs_state *s)
         s->phi[i] = 0.0f;
         s->acc_sum[i] = 0.0f;
         s->acc_x[i] = 0.0f;
+        s->mag_sum[i] = 0.0f;
+        s->phi_sum[i] = 0.0f;
     }
 }

@@ -44,6 +44,8 @@ typedef struct {
     float phi[3];        /* rotation since the last correction, rad */
     float acc_sum[3];    /* sum of acc since the last correction, m/s^2 */
     float acc_x[3];      /* sum of phi x acc since the last correction */
+    float mag_sum[3];    /* sum of mag since the last correction, uT (when mag is given) */
+    float phi_sum[3];    /* sum of phi since the last correction, rad */
     float rest_acc;      /* accelerometer factor of the rest weight at the last correction */
     float acc_gate;      /* the last correction's R multipliers - 1 (diagnostics): tilt, [0, 1] */
     float mag_gate;      /* heading, [0, 2] */
@@ -56,6 +58,7 @@ typedef struct {
     unsigned char clip_on;  /* any range set */
     unsigned char acc_clip; /* 1: an accelerometer sample of the interval was clipped */
     unsigned char gyr_clip; /* 1: a gyro sample of the interval was clipped */
+    unsigned char mag_clip; /* 1: a magnetometer sample of the interval was clipped */
     unsigned char clipped;  /* the last sample's readings: 1 gyro + 2 accelerometer + 4 magnetometer */
     unsigned char aligned;
     unsigned char started;

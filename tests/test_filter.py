@@ -121,7 +121,8 @@ def test_magnetic_disturbance_is_rejected():
     rec = rec.replace(mag=mag)
     out_on = run(P, CFG, to_inputs(rec))
     out_off = run(P.replace(mag_gate_gain=1e-6), CFG, to_inputs(rec))
-    seen = (rec.t > 8 + CFG.correct_every / 100.0) & (rec.t < 14)  # within one correction interval
+    # within two correction intervals: the one that straddles the onset averages it in part
+    seen = (rec.t > 8 + 2 * CFG.correct_every / 100.0) & (rec.t < 14)
     assert float(np.min(np.asarray(out_on.mag_gate)[seen])) > 0.9
     assert max_err_deg(out_on.q, rec.quat_ref) < 0.5 * max_err_deg(out_off.q, rec.quat_ref)
 

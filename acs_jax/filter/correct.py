@@ -2,8 +2,8 @@
 previous correction (``Δ = dt`` when correcting at every sample; noise figures are
 densities, so the filter behaves alike for any schedule).
 
-**Measurements.** The accelerometer interval mean ``ā`` and the magnetometer sample are
-low-passed at the correction rate (``α = 1 − exp(−2π f_c Δ)``) and calibrated
+**Measurements.** The accelerometer and magnetometer interval means ``ā``, ``m̄``
+(:mod:`acs_jax.filter.propagate`) are low-passed at the correction rate (``α = 1 − exp(−2π f_c Δ)``) and calibrated
 (:func:`measure`).
 
 **Prediction.** Tilt and heading variances grow by ``σ_g² Δ`` (``σ_g`` = ``gyr_noise``), the
@@ -77,7 +77,7 @@ def _calibrate(corr, lp_acc, lp_mag, temp) -> Measured:
 
 
 def measure(p: FilterParams, state: State, prop: Propagated, x: Inputs, corr: Correction | None) -> Measured:
-    """Accelerometer (interval mean) and magnetometer low-passed at the correction rate and
+    """Accelerometer and magnetometer (interval means) low-passed at the correction rate and
     calibrated (the first sample initialises the low-passes)."""
     first = ~state.started
     dt_c = prop.since.dt
@@ -85,14 +85,14 @@ def measure(p: FilterParams, state: State, prop: Propagated, x: Inputs, corr: Co
     def lp(y, v, cutoff_hz):
         return jnp.where(first, v, y + alpha(cutoff_hz, dt_c) * (v - y))
 
-    return _calibrate(corr, lp(state.lp.acc, prop.acc_mean, p.lp_acc_hz), lp(state.lp.mag, x.mag, p.lp_mag_hz), x.temp)
+    return _calibrate(corr, lp(state.lp.acc, prop.acc_mean, p.lp_acc_hz), lp(state.lp.mag, prop.mag_mean, p.lp_mag_hz), x.temp)
 
 
 def hold_measurements(state: State, prop: Propagated, x: Inputs, corr: Correction | None) -> Measured:
     """:func:`measure` between corrections of an aligned filter: only a first sample (a start
     from a given ``q0``) touches the low-passes."""
     first = ~state.started
-    return _calibrate(corr, jnp.where(first, prop.acc_mean, state.lp.acc), jnp.where(first, x.mag, state.lp.mag), x.temp)
+    return _calibrate(corr, jnp.where(first, prop.acc_mean, state.lp.acc), jnp.where(first, prop.mag_mean, state.lp.mag), x.temp)
 
 
 class TiltResult(eqx.Module):
@@ -206,7 +206,7 @@ def correct(p: FilterParams, state: State, prop: Propagated, m: Measured, use_ma
             mag_clip=None, gyr_clip_known: bool = False):
     """One correction: ``(Attitude, LowPass, MagRefs, Gates, rest_acc)`` after it.
     ``acc_clip_known`` (static): the interval's clipped flag counts; ``mag_clip`` (traced bool
-    or None): this sample's magnetometer is clipped."""
+    or None): a magnetometer sample of the interval is clipped (its mean is then skipped)."""
     dt_c = prop.since.dt
     dev = jnp.abs(norm3(m.acc) - p.gravity)
     rest_acc = hermite_step(REST_SHARPNESS * (1.0 - dev / p.rest_acc_threshold))

@@ -20,6 +20,22 @@ the interval mean of the accelerometer in the body frame of the current sample (
 seen in frame n is ``a_k − (φ_n − φ_k) × a_k`` to first order): a box filter with no
 aliasing of vibration near multiples of the correction rate and without the lag of a
 plain mean (``ā = a`` when ``n = 1``).
+
+The magnetometer enters the same way, as its interval mean, with two plain sums per
+sample instead of a cross product (six additions: the firmware's per-sample cost), the
+field's own change within the interval taken as small (``Σ φ_k × m_k ≈ (Σ φ_k) × m̄``,
+exact to first order in the interval's rotation)::
+
+    S_m = Σ m_k,   S_φ = Σ φ_k,   m̄ = S_m/n − (φ_n − S_φ/n) × S_m/n
+
+(the error is the covariance of ``φ_k`` and ``m_k`` within the interval, second order; for
+the accelerometer, whose motion part changes within an interval, the same shortcut costs
+0.1° of BROAD 9D and 0.05° of 6D, so it keeps ``S_x``). The heading update then sees
+the mean of every sample, not one sample in ``n``: its noise variance is the per-sample
+variance over ``n``, i.e. ``σ_m²/Δ`` for a white-noise density, as ``R_ψ`` assumes at any
+sample rate; with the current sample alone it would be the per-sample variance at every
+rate (measured: the simulated dipole passes at 300 Hz, ``n = 12``, heading 2.5× VQF
+online's with one sample, 1.8× with the mean).
 """
 
 from __future__ import annotations
@@ -47,13 +63,14 @@ class Propagated(eqx.Module):
     rest_gyr: Float[Array, ""]  # gyro factor of the rest weight, [0, 1]
     since: Interval  # interval sums including this sample
     acc_mean: Float[Array, "3"]  # ā: rotation-compensated interval mean of the accelerometer, m/s²
+    mag_mean: Float[Array, "3"]  # m̄: the same for the magnetometer, µT
 
 
 def propagate(p: FilterParams, state: State, x: Inputs, c: Coeffs, corr: Correction | None, acc_clip=None,
-              gyr_clip=None) -> Propagated:
+              gyr_clip=None, mag_clip=None) -> Propagated:
     """Gyro low-pass, calibration, attitude propagation and interval sums for one sample.
     ``p`` unwrapped parameters, ``x`` a saturated sample, ``c`` its coefficients,
-    ``acc_clip``/``gyr_clip`` whether its readings are clipped (None: no range known)."""
+    ``acc_clip``/``gyr_clip``/``mag_clip`` whether its readings are clipped (None: no range known)."""
     first = ~state.started
     lp_gyr = jnp.where(first, x.gyr, state.lp.gyr + c.a_gyr * (x.gyr - state.lp.gyr))
     gyr = lp_gyr if corr is None else correct_gyr(corr, lp_gyr, x.temp)
@@ -69,9 +86,17 @@ def propagate(p: FilterParams, state: State, x: Inputs, c: Coeffs, corr: Correct
     acc_sum = s.acc_sum + x.acc
     acc_x = s.acc_x + cross(phi, x.acc)
     acc_mean = (acc_sum + (acc_x - cross(phi, acc_sum))) * (1.0 / n)
+    mag_sum = s.mag_sum + x.mag
+    phi_sum = s.phi_sum + phi
+    inv_n = 1.0 / n
+    m_bar = mag_sum * inv_n
+    mag_mean = m_bar - cross(phi - phi_sum * inv_n, m_bar)
     def flag(old, new):
         return old if new is None else jnp.maximum(old, new.astype(old.dtype))
 
-    since = Interval(n=n, dt=s.dt + x.dt, phi=phi, acc_sum=acc_sum, acc_x=acc_x, rest_acc=s.rest_acc,
-                     acc_clip=flag(s.acc_clip, acc_clip), gyr_clip=flag(s.gyr_clip, gyr_clip))
-    return Propagated(q_p=q_p, lp_gyr=lp_gyr, gyr=gyr, rest_gyr=rest_gyr, since=since, acc_mean=acc_mean)
+    since = Interval(n=n, dt=s.dt + x.dt, phi=phi, acc_sum=acc_sum, acc_x=acc_x, mag_sum=mag_sum, phi_sum=phi_sum,
+                     rest_acc=s.rest_acc,
+                     acc_clip=flag(s.acc_clip, acc_clip), gyr_clip=flag(s.gyr_clip, gyr_clip),
+                     mag_clip=flag(s.mag_clip, mag_clip))
+    return Propagated(q_p=q_p, lp_gyr=lp_gyr, gyr=gyr, rest_gyr=rest_gyr, since=since, acc_mean=acc_mean,
+                      mag_mean=mag_mean)

@@ -67,9 +67,12 @@ class Interval(eqx.Module):
     phi: Float[Array, "3"]  # rotation (Σ of the step angles), rad
     acc_sum: Float[Array, "3"]  # Σ a_k, m/s²
     acc_x: Float[Array, "3"]  # Σ φ_k × a_k, rad·m/s²
+    mag_sum: Float[Array, "3"]  # Σ m_k, µT
+    phi_sum: Float[Array, "3"]  # Σ φ_k, rad
     rest_acc: Float[Array, ""]  # accelerometer factor of the rest weight at the last correction
     acc_clip: Float[Array, ""]  # 1 if an accelerometer sample of the interval was clipped (its tilt update is skipped)
     gyr_clip: Float[Array, ""]  # 1 if a gyro sample of the interval was clipped (the earth-frame low-pass restarts)
+    mag_clip: Float[Array, ""]  # 1 if a magnetometer sample of the interval was clipped (its heading update is skipped)
 
 
 class Gates(eqx.Module):
@@ -113,7 +116,8 @@ class Output(eqx.Module):
 def zeros_interval(like: Float[Array, ""]) -> Interval:
     z3 = jnp.zeros((3,), like.dtype)
     z = jnp.zeros((), like.dtype)
-    return Interval(n=z, dt=z, phi=z3, acc_sum=z3, acc_x=z3, rest_acc=z, acc_clip=z, gyr_clip=z)
+    return Interval(n=z, dt=z, phi=z3, acc_sum=z3, acc_x=z3, mag_sum=z3, phi_sum=z3, rest_acc=z, acc_clip=z, gyr_clip=z,
+                    mag_clip=z)
 
 
 def init(params: FilterParams, q0: Float[Array, "4"] | None = None) -> State:
@@ -147,8 +151,8 @@ _FLAT = {
     "mag_cand_dip": ("mag_ref", "cand_dip"), "mag_new_t": ("mag_ref", "new_t"), "t": ("t",),
     "align_acc": ("align", "acc"), "align_mag": ("align", "mag"), "align_n": ("align", "n"),
     "n_since": ("since", "n"), "dt_since": ("since", "dt"), "phi": ("since", "phi"), "acc_sum": ("since", "acc_sum"),
-    "acc_x": ("since", "acc_x"), "rest_acc": ("since", "rest_acc"), "acc_clip": ("since", "acc_clip"),
-    "gyr_clip": ("since", "gyr_clip"), "acc_gate": ("gates", "acc"),
+    "acc_x": ("since", "acc_x"), "mag_sum": ("since", "mag_sum"), "phi_sum": ("since", "phi_sum"), "rest_acc": ("since", "rest_acc"), "acc_clip": ("since", "acc_clip"),
+    "gyr_clip": ("since", "gyr_clip"), "mag_clip": ("since", "mag_clip"), "acc_gate": ("gates", "acc"),
     "mag_gate": ("gates", "mag"), "phase": ("phase",), "aligned": ("aligned",), "started": ("started",),
 }
 

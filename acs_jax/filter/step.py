@@ -33,8 +33,11 @@ the earth-frame low-pass)::
     φ_k = Σ_{j≤k} r_j,   S_a = Σ a_k,   S_x = Σ φ_k × a_k,   ā = (S_a + (S_x − φ_n × S_a)) / n
 
 (sample ``k`` seen in the frame of sample ``n`` is ``a_k − (φ_n − φ_k) × a_k`` to first order;
-``r_j`` the propagation angles below). Its low-pass runs at the correction rate,
-``α = 1 − exp(−2π f_c Δ)``; so does the magnetometer's, on the current sample.
+``r_j`` the propagation angles below). The magnetometer enters as its interval mean too,
+``m̄ = S_m/n − (φ_n − S_φ/n) × S_m/n`` (``S_m = Σ m_k``, ``S_φ = Σ φ_k``;
+:mod:`acs_jax.filter.propagate`), so the heading update's noise is
+``σ_m²/Δ`` at any sample rate. Both low-passes run at the correction rate,
+``α = 1 − exp(−2π f_c Δ)``.
 
 **Low-pass** (per channel, cut-off ``f_c``): ``y ← y + α (x − y)``, ``α = 1 − exp(−2π f_c dt)``.
 
@@ -153,14 +156,16 @@ def step(
         v = jnp.where(clip_g, (GYR_CLIP_STD * config.gyr_range * sample.dt) ** 2, 0.0)
         att0 = state.att
         state = eqx.tree_at(lambda s_: (s_.att.p_tilt, s_.att.p_yaw), state, (att0.p_tilt + v, att0.p_yaw + v))
-    prop = propagate(p, state, sample, coeffs, corr, clip_a, clip_g)
+    prop = propagate(p, state, sample, coeffs, corr, clip_a, clip_g, clip_m)
     t_new = jnp.where(state.started, state.t + sample.dt, 0.0)
 
     def corrected(_):
         m = measure(p, state, prop, sample, corr)
-        att, lp, refs, gates, rest_acc = correct(p, state, prop, m, use_mag, clip_a is not None, clip_m, clip_g is not None)
+        skip_m = None if clip_m is None else prop.since.mag_clip > 0  # a clipped magnetometer sample in the interval
+        att, lp, refs, gates, rest_acc = correct(p, state, prop, m, use_mag, clip_a is not None, skip_m, clip_g is not None)
         z, z3 = jnp.zeros_like(t_new), jnp.zeros_like(prop.acc_mean)
-        since = Interval(n=z, dt=z, phi=z3, acc_sum=z3, acc_x=z3, rest_acc=rest_acc, acc_clip=z, gyr_clip=z)
+        since = Interval(n=z, dt=z, phi=z3, acc_sum=z3, acc_x=z3, mag_sum=z3, phi_sum=z3, rest_acc=rest_acc, acc_clip=z,
+                         gyr_clip=z, mag_clip=z)
         return State(att=att, lp=lp, mag_ref=refs, since=since, gates=gates, align=state.align, t=t_new,
                      phase=phase, aligned=state.aligned, started=jnp.asarray(True))
 
