@@ -1,6 +1,6 @@
 """Issue 15, "no heading collapse": the 9D heading RMSE stays within 2x VQF online's on the
 simulated dipole passes (benchmarks/generalisation.py's scenario, at 50 and 300 Hz) and on
-BROAD trial 35 (a magnet attached 4 cm from the IMU).
+BROAD trial 35 (a magnet attached 4 cm from the IMU; still above 2x: xfail, see its reason).
 
 The dipole scenario's magnetometer has ~5 µT of white noise per sample and axis at every
 output rate (the sensor model's noise density at its internal rate, no anti-alias stage), so
@@ -107,8 +107,9 @@ def test_interval_mean_of_the_magnetometer_is_seen_at_the_correction_sample():
 
 
 @needs_data("broad/35_disturbed_attached_magnet_4cm.hdf5")
-@pytest.mark.xfail(strict=False, reason="issue 15 open: BROAD 35 heading 2.2-2.4x VQF online (gyro-only drift "
-                                        "while the attached magnet is gated; stronger rejection is worse, no gating better)")
+@pytest.mark.xfail(strict=False, reason="issue 15 open: BROAD 35 heading 2.4x VQF online: the soft gates weight a "
+                                        "body-fixed magnet's field by orientation, so the partly trusted compass pulls by a "
+                                        "biased mean; full rejection drifts more (gyro alone: 7 deg in 58 s), no gating is better")
 def test_broad_35_attached_magnet_heading_within_twice_vqf():
     from acs_jax.io.broad import load_broad
 
