@@ -33,6 +33,7 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import re
 import subprocess
 import sys
 import tempfile
@@ -279,7 +280,7 @@ def main(argv=None):
                 log(f"[{mode}] {fold}: {eg} tuned {_fmt(ev[eg])} vs defaults {_fmt(res_mode['reference'][eg]['defaults'])}")
             fname = f"{'corpus_candidate' if held is None else held}{'' if use_mag else '_6d'}.toml"
             path = (cand_dir if held is None else out_dir) / fname
-            save(path, tr, res, use_mag, held, {"held_out_deg": {k.replace("@", "_"): _judged(v, use_mag) for k, v in ev.items()}})
+            save(path, tr, res, use_mag, held, {"held_out_deg": {re.sub(r"[^A-Za-z0-9_]", "_", k): _judged(v, use_mag) for k, v in ev.items()}})
             res_mode["folds"][fold] = {
                 "held_out": held, "trained_on": [p.name for p in tr.parts], "file": _rel(path),
                 "train_defaults": res.history[0]["train"], "train_tuned": best["train"],
