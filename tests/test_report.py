@@ -114,7 +114,8 @@ def test_report_bundle_for_demo(tmp_path):
 def test_numpy_metric_and_frames_against_jax_and_scipy():
     """The NumPy twins used by the reports and the fast path: the BROAD metric against
     acs_jax.metrics (float32 JAX), NED<->ENU and roll/pitch/yaw against scipy."""
-    from acs_jax.api import _enu_to_ned, _ned_to_enu, _to_rpy, broad_rmse_np
+    from acs_jax.api import broad_rmse_np
+    from acs_jax.io.quat_np import enu_to_ned as _enu_to_ned, ned_to_enu as _ned_to_enu, to_rpy as _to_rpy
 
     rng = np.random.default_rng(5)
     ref = Rotation.random(500, random_state=1)

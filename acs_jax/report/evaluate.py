@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from acs_jax.api import _ned_to_enu as ned_to_enu
-from acs_jax.api import _to_rpy as to_rpy
+from acs_jax.io.quat_np import ned_to_enu
+from acs_jax.io.quat_np import to_rpy
 from acs_jax.api import broad_rmse_np as broad_rmse
 from acs_jax.api import error_angles_np as error_angles
 from acs_jax.recording import Recording
