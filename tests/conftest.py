@@ -40,3 +40,22 @@ def _restore_jax_x64():
     yield
     if bool(jax.config.jax_enable_x64) != before:
         jax.config.update("jax_enable_x64", before)
+
+
+@pytest.fixture(autouse=True)
+def _no_persistent_jax_cache_across_tests():
+    """A command run in-process on the jax backend turns JAX's persistent compilation cache on
+    for the whole process (``acs_jax.api.enable_jax_cache``: every later compile is written to
+    disk). Each test ends with it off again, so later tests (large tuning graphs) do not write
+    to it: a full-suite run once died in JAX's cache write (``put_executable_and_time``,
+    segmentation fault) inside ``test_tune_cli``."""
+    yield
+    import acs_jax.api as api
+
+    if getattr(api, "_jax_cache_on", False):
+        import jax
+        from jax._src import compilation_cache
+
+        jax.config.update("jax_compilation_cache_dir", None)
+        compilation_cache.reset_cache()
+        api._jax_cache_on = False
