@@ -423,6 +423,7 @@ def story_markdown(S: dict, table: dict) -> str:
         for m, rows in table[split].items():
             mean = rows["mean"]
             lines.append(f"| {LABELS.get(m, m)} | {split} | {len(rows) - 1} | " + " | ".join(f"{mean[k]:.3f}" for k in METRICS) + " |")
+    lines += _generalisation_notes(table)
     ex = st.get("export", {})
     lines.append("")
     if ex.get("available"):
@@ -434,6 +435,25 @@ def story_markdown(S: dict, table: dict) -> str:
     lines += ["", "Open the `.mcap` in Foxglove: a 3D panel (display frame `enu`) shows `/tf`; plot "
               "`/acs/rpy.vector.x/y/z` against `/ground_truth/orientation`."]
     return "\n".join(lines)
+
+
+def _generalisation_notes(table) -> list[str]:
+    """Sentences for the evaluate step when the held-out walks tell another story than the
+    training walks: tuning that does not carry over, or a peer ahead of the defaults."""
+    ev, tr = table.get("eval", {}), table.get("train", {})
+    out = []
+    if "tuned" in ev and "default" in ev and ev["tuned"]["mean"]["total"] > ev["default"]["mean"]["total"]:
+        out.append(f"The tuned set is better on the {len(tr.get('tuned', {})) - 1} training walks "
+                   f"({tr['tuned']['mean']['total']:.3f}° against the defaults' {tr['default']['mean']['total']:.3f}°) "
+                   f"but worse on the held-out walks ({ev['tuned']['mean']['total']:.3f}° against "
+                   f"{ev['default']['mean']['total']:.3f}°): on so few walks the fit follows them, not the unit. "
+                   "Judge a tuned set on recordings it never saw (`acs-jax tune --validate FILES`) before "
+                   "shipping it; here the defaults are the better choice.")
+    for split, rows in (("training", tr), ("held-out", ev)):
+        if "madgwick" in rows and "default" in rows and rows["madgwick"]["mean"]["total"] < rows["default"]["mean"]["total"]:
+            out.append(f"On the {split} walks Madgwick is ahead of the defaults "
+                       f"({rows['madgwick']['mean']['total']:.3f}° against {rows['default']['mean']['total']:.3f}°).")
+    return ["", *out] if out else []
 
 
 # ------------------------------------------------------------------ the story

@@ -115,3 +115,23 @@ def test_quat_angle_matches_analytic():
     ident = np.tile([1.0, 0, 0, 0], (th.size, 1))
     assert np.allclose(demo.quat_angle(q, ident), th, rtol=1e-9, atol=1e-15)
     assert np.allclose(demo.quat_angle(-q, ident), th, rtol=1e-9, atol=1e-15)  # q and −q are one rotation
+
+
+def test_report_says_when_tuning_does_not_carry_over():
+    """The evaluate step explains a tuned set that is worse on the held-out walks (and a peer
+    ahead of the defaults), and says nothing when the held-out walks agree."""
+    from acs_jax.demo import _generalisation_notes
+
+    def rows(*totals):
+        d = {f"w{i}": {"total": t} for i, t in enumerate(totals)}
+        d["mean"] = {"total": sum(totals) / len(totals)}
+        return d
+
+    bad = {"train": {"default": rows(1.6, 1.5), "tuned": rows(1.5, 1.5), "madgwick": rows(1.4, 1.5)},
+           "eval": {"default": rows(1.3), "tuned": rows(1.4), "madgwick": rows(2.0)}}
+    text = " ".join(_generalisation_notes(bad))
+    assert "worse on the held-out walks (1.400° against 1.300°)" in text and "2 training walks" in text
+    assert "On the training walks Madgwick is ahead" in text and "held-out walks Madgwick" not in text
+    good = {"train": {"default": rows(1.6), "tuned": rows(1.5), "madgwick": rows(1.9)},
+            "eval": {"default": rows(1.3), "tuned": rows(1.2), "madgwick": rows(2.0)}}
+    assert _generalisation_notes(good) == []
