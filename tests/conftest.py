@@ -7,6 +7,14 @@ from pathlib import Path
 
 import pytest
 
+# The tests never share the user's cache folder (C libraries, JAX's persistent compilation
+# cache): every test session gets its own, so two runs at once (or stale entries of older
+# code) cannot meet in it. A test that needs another folder sets ACS_JAX_CACHE itself.
+if "ACS_JAX_TEST_KEEP_CACHE" not in os.environ:
+    import tempfile
+
+    os.environ["ACS_JAX_CACHE"] = tempfile.mkdtemp(prefix="acs_jax_test_cache_")
+
 REPO = Path(__file__).resolve().parent.parent
 FIXTURES = Path(__file__).resolve().parent / "fixtures"
 
