@@ -58,12 +58,13 @@ def _no_persistent_jax_cache_across_tests():
     to it: a full-suite run once died in JAX's cache write (``put_executable_and_time``,
     segmentation fault) inside ``test_tune_cli``."""
     yield
+    import jax
+    from jax._src import compilation_cache
+
     import acs_jax.api as api
 
-    if getattr(api, "_jax_cache_on", False):
-        import jax
-        from jax._src import compilation_cache
-
+    if getattr(api, "_jax_cache_on", False) or jax.config.jax_compilation_cache_dir is not None \
+            or compilation_cache.is_initialized():
         jax.config.update("jax_compilation_cache_dir", None)
         compilation_cache.reset_cache()
         api._jax_cache_on = False
