@@ -17,17 +17,15 @@ carries the exported config as their defaults (``ACS_DEFAULT_CORRECT_EVERY``,
 from __future__ import annotations
 
 import hashlib
-import shutil
 from pathlib import Path
 
 import numpy as np
 
-from acs_jax.atomic import atomic_write
 from acs_jax.calibration.model import Calibration, Correction
 from acs_jax.config import REPO_ROOT
 from acs_jax.export.constants import calibration_constants, filter_constants
 from acs_jax.export.header import header_from_constants
-from acs_jax.export.sources import C_SOURCES, C_UNITS, FIRMWARE_SRC
+from acs_jax.export.sources import C_SOURCES, C_UNITS, FIRMWARE_SRC, write_firmware_dir
 from acs_jax.filter.config import FilterConfig
 from acs_jax.filter.params import FilterParams
 
@@ -84,13 +82,4 @@ def export_firmware(params: FilterParams, out_dir: str | Path, calib: Calibratio
         src = ", ".join(str(f) for f in files)
     else:
         sha, src = "-", "(in-memory parameters)"
-    text = render_params_header(params, calib, src, sha, notes, rate_hz, config)
-    written = []
-    with atomic_write(out / "acs_params.h") as f:
-        f.write(text)
-    written.append(out / "acs_params.h")
-    for name in C_SOURCES:
-        shutil.copyfile(FIRMWARE_SRC / name, out / (name + ".tmp"))
-        (out / (name + ".tmp")).replace(out / name)
-        written.append(out / name)
-    return written
+    return write_firmware_dir(out, render_params_header(params, calib, src, sha, notes, rate_hz, config))

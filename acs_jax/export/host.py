@@ -25,8 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from acs_jax.atomic import atomic_write
-from acs_jax.export.sources import C_SOURCES, C_UNITS, FIRMWARE_SRC
+from acs_jax.export.sources import C_SOURCES, C_UNITS, FIRMWARE_SRC, write_firmware_dir
 
 __all__ = ["STRICT_FLAGS", "cache_dir", "build_host", "CFilter", "host_filter", "host_filter_from_header",
            "FirmwareBuildError", "StateStruct",
@@ -253,12 +252,7 @@ def host_filter_from_header(text: str, cfg, use_mag: bool | None = None, q0=None
     if not (d / "acs_params.h").exists() or (d / "acs_params.h").read_text() != text or any(
         not (d / n).exists() or (d / n).read_bytes() != (FIRMWARE_SRC / n).read_bytes() for n in C_SOURCES
     ):
-        d.mkdir(parents=True, exist_ok=True)
-        with atomic_write(d / "acs_params.h") as f:
-            f.write(text)
-        for name in C_SOURCES:
-            shutil.copyfile(FIRMWARE_SRC / name, d / (name + ".tmp"))
-            (d / (name + ".tmp")).replace(d / name)
+        write_firmware_dir(d, text)
     return CFilter(build_host(d), use_mag=cfg.use_mag if use_mag is None else use_mag, q0=q0,
                    correct_every=cfg.correct_every, sample_rate_hz=rate_hz,
                    correction_hz=getattr(cfg, "correction_hz", None) if cfg.correct_every is None else None,
