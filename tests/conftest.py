@@ -63,8 +63,25 @@ def _no_persistent_jax_cache_across_tests():
 
     import acs_jax.api as api
 
-    if getattr(api, "_jax_cache_on", False) or jax.config.jax_compilation_cache_dir is not None \
-            or compilation_cache.is_initialized():
+    if getattr(api, "_jax_cache_on", False) or jax.config.jax_compilation_cache_dir is not None:
         jax.config.update("jax_compilation_cache_dir", None)
         compilation_cache.reset_cache()
         api._jax_cache_on = False
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _free_compiled_code_after_each_module():
+    """Each test module ends by dropping JAX's compiled executables and traces
+    (``jax.clear_caches``). A full-suite run otherwise keeps every executable of the ~550
+    tests in one process (7 GB resident by the last modules), and it died reproducibly —
+    locally and in CI, the same test, segmentation fault or abort inside XLA's CPU compile
+    (``backend_compile_and_load``) — when ``tests/test_tune_grad.py`` compiled its float64
+    gradient late in the run; the same tests pass in a shorter process. Tests stay
+    independent of what earlier modules happened to compile."""
+    yield
+    import gc
+
+    import jax
+
+    jax.clear_caches()
+    gc.collect()
