@@ -69,19 +69,33 @@ def _no_persistent_jax_cache_across_tests():
         api._jax_cache_on = False
 
 
+def _rss_bytes() -> int:
+    """This process's resident set size (Linux ``/proc``; 0 where unknown)."""
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError):
+        return 0
+
+
+RSS_CLEAR_BYTES = 2.5e9
+
+
 @pytest.fixture(autouse=True, scope="module")
-def _free_compiled_code_after_each_module():
-    """Each test module ends by dropping JAX's compiled executables and traces
-    (``jax.clear_caches``). A full-suite run otherwise keeps every executable of the ~550
-    tests in one process (7 GB resident by the last modules), and it died reproducibly —
-    locally and in CI, the same test, segmentation fault or abort inside XLA's CPU compile
-    (``backend_compile_and_load``) — when ``tests/test_tune_grad.py`` compiled its float64
-    gradient late in the run; the same tests pass in a shorter process. Tests stay
-    independent of what earlier modules happened to compile."""
+def _free_compiled_code_when_large():
+    """A test module ends by dropping JAX's compiled executables and traces
+    (``jax.clear_caches``) once the process holds more than 2.5 GB. A full-suite run
+    otherwise keeps every executable of the ~550 tests in one process (7 GB resident by the
+    last modules), and it died reproducibly, locally and in CI, always in the same test:
+    a segmentation fault or abort inside XLA's CPU compile (``backend_compile_and_load``)
+    when ``tests/test_tune_grad.py`` compiled its float64 gradient late in the run. The
+    same tests pass in a shorter process. Clearing after every module instead would
+    recompile the filter in each one and make the suite markedly slower."""
     yield
-    import gc
+    if _rss_bytes() > RSS_CLEAR_BYTES:
+        import gc
 
-    import jax
+        import jax
 
-    jax.clear_caches()
-    gc.collect()
+        jax.clear_caches()
+        gc.collect()

@@ -143,8 +143,14 @@ def test_sigint_keeps_old_output(rec_csv, tmp_path, delay):
         pytest.skip(f"the run ended within {delay} s, before the interrupt")
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=300)
-    assert proc.returncode == 130, err
     assert "Traceback" not in err and "Exception ignored" not in err
+    if proc.returncode == 0:
+        # the command had finished (output written) and was shutting down: the late Ctrl-C
+        # is ignored, the output is the whole new one (before the fix: killed by SIGINT, -2)
+        lines = out.read_text().splitlines()
+        assert lines[0].startswith("t,") and len(lines) == 2001, err
+        pytest.skip(f"the command had finished within {delay} s; the late interrupt was ignored")
+    assert proc.returncode == 130, err
     assert out.read_bytes() == old
 
 

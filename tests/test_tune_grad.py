@@ -29,7 +29,13 @@ CFG = FilterConfig(dtype="float64")  # default schedule (correct_every 12), 9-ax
 def vg():
     """One compiled float64 value_and_grad, shared by the tests (theta, data) -> (loss, grad).
 
-    float64 is switched on for this module's tests only (restored at teardown)."""
+    float64 is switched on for this module's tests only (restored at teardown). It starts
+    from empty JAX caches: in a full-suite run, compiling this float64 gradient after
+    everything the earlier modules compiled crashed inside XLA (tests/conftest.py)."""
+    import gc
+
+    jax.clear_caches()
+    gc.collect()
     ctx = jax.enable_x64(True)
     ctx.__enter__()
     # the filter's own online bias estimate is frozen: it would absorb part of the calibration

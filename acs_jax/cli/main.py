@@ -107,10 +107,11 @@ def _refuse_outputs_over_inputs(args) -> None:
 
 
 @contextlib.contextmanager
-def _sigint_flag():
+def _sigint_flag(after=None):
     """While running a command: Ctrl-C records the interrupt (:func:`acs_jax.atomic.note_interrupt`)
     before raising KeyboardInterrupt, so one swallowed by a garbage-collector callback still
-    stops the run at the next safe point (no output is written after it)."""
+    stops the run at the next safe point (no output is written after it). On leaving, the
+    SIGINT handler becomes ``after`` (None: the one found on entry)."""
     from acs_jax.atomic import clear_interrupt, note_interrupt
 
     def handler(signum, frame):
@@ -134,7 +135,7 @@ def _sigint_flag():
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, old)
+        signal.signal(signal.SIGINT, old if after is None else after)
         sys.unraisablehook = old_hook
         clear_interrupt()  # the flag belongs to this run: library callers after it write again
 
@@ -156,7 +157,12 @@ def main(argv: list[str] | None = None) -> int:
     from acs_jax.atomic import interrupted
 
     try:
-        with _sigint_flag():
+        # As a process, once the command is over (its outputs written, or an error or an
+        # interrupt being reported) a Ctrl-C is ignored: Python's shutdown, which takes a
+        # while after JAX, resets a handler of its own to the default one, and the process
+        # would then die of SIGINT (exit -2) after a run that had completed. SIG_IGN is kept
+        # through the shutdown.
+        with _sigint_flag(signal.SIG_IGN if as_process else None):
             try:
                 _refuse_outputs_over_inputs(args)
                 rc = int(args.func(args) or 0)
