@@ -89,8 +89,9 @@ def _free_compiled_code_when_large():
     last modules), and it died reproducibly, locally and in CI, always in the same test:
     a segmentation fault or abort inside XLA's CPU compile (``backend_compile_and_load``)
     when ``tests/test_tune_grad.py`` compiled its float64 gradient late in the run. The
-    same tests pass in a shorter process. Clearing after every module instead would
-    recompile the filter in each one and make the suite markedly slower."""
+    same tests pass in a shorter process. The threshold keeps most modules' compiled
+    filters for the next module (clearing after every module recompiles them each time;
+    how much slower that is was not measured)."""
     yield
     if _rss_bytes() > RSS_CLEAR_BYTES:
         import gc
