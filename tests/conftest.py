@@ -54,9 +54,9 @@ def _restore_jax_x64():
 def _no_persistent_jax_cache_across_tests():
     """A command run in-process on the jax backend turns JAX's persistent compilation cache on
     for the whole process (``acs_jax.api.enable_jax_cache``: every later compile is written to
-    disk). Each test ends with it off again, so later tests (large tuning graphs) do not write
-    to it: a full-suite run once died in JAX's cache write (``put_executable_and_time``,
-    segmentation fault) inside ``test_tune_cli``."""
+    disk). Each test ends with it off again, so what later tests compile does not depend on
+    which command ran before them. (The full-suite crashes once blamed on this cache were
+    XLA faults in a large process: :func:`free_compiled_code`.)"""
     yield
     import jax
     from jax._src import compilation_cache
@@ -94,9 +94,14 @@ def _free_compiled_code_when_large():
     how much slower that is was not measured)."""
     yield
     if _rss_bytes() > RSS_CLEAR_BYTES:
-        import gc
+        free_compiled_code()
 
-        import jax
 
-        jax.clear_caches()
-        gc.collect()
+def free_compiled_code() -> None:
+    """Drop JAX's compiled executables and traces (``jax.clear_caches``) and collect them."""
+    import gc
+
+    import jax
+
+    jax.clear_caches()
+    gc.collect()

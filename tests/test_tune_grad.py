@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from conftest import data_root, needs_data
+from conftest import data_root, free_compiled_code, needs_data
 from acs_jax.calibration.model import Calibration
 from acs_jax.filter.config import FilterConfig
 from acs_jax.filter.params import FilterParams
@@ -32,10 +32,7 @@ def vg():
     float64 is switched on for this module's tests only (restored at teardown). It starts
     from empty JAX caches: in a full-suite run, compiling this float64 gradient after
     everything the earlier modules compiled crashed inside XLA (tests/conftest.py)."""
-    import gc
-
-    jax.clear_caches()
-    gc.collect()
+    free_compiled_code()
     ctx = jax.enable_x64(True)
     ctx.__enter__()
     # the filter's own online bias estimate is frozen: it would absorb part of the calibration
