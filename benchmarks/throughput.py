@@ -125,7 +125,7 @@ def main() -> int:
         # after the first chunk every pair has finished coarse alignment: time the kernel
         # that real runs (run_grid) switch to then, with the shared correction clock
         # (compiled here, outside the timing)
-        aligned = bool(jax.numpy.all(state.aligned))
+        aligned = bool(jax.numpy.all(state.aligned & state.started))
         kw = (lambda t_: {"aligned": True, "clock": clock_array(config, t_)}) if aligned else (lambda t_: {})
         state, s = chunk_metric(params, config, state, inp, ref, unroll=unroll, **kw(Tc))
         s.n.block_until_ready()
@@ -149,7 +149,7 @@ def main() -> int:
         P, R, Tc, unroll = 48, 21, 1024, 1
         params, state, inp, ref = synthetic_chunk(P, R, Tc)
         state, s = chunk_metric(params, config, state, inp, ref, unroll=unroll)
-        aligned = bool(jax.numpy.all(state.aligned))
+        aligned = bool(jax.numpy.all(state.aligned & state.started))
         kw = (lambda t_: {"aligned": True, "clock": clock_array(config, t_)}) if aligned else (lambda t_: {})
         state, s = chunk_metric(params, config, state, inp, ref, unroll=unroll, **kw(Tc))
         n = 977
@@ -170,7 +170,7 @@ def main() -> int:
     P, R, Tc, unroll = best["P"], best["R"], best["chunk"], best["unroll"]
     params, state, inp, ref = placed_chunk(P, R, Tc)
     state, _ = chunk_metric(params, config, state, inp, ref, unroll=unroll)  # align every pair
-    assert bool(jax.numpy.all(state.aligned))
+    assert bool(jax.numpy.all(state.aligned & state.started))
     state, qs = chunk_quat(params, config, state, inp, unroll=unroll, aligned=True, clock=clock_array(config, Tc))
     qs.block_until_ready()
     box = [state, 2 * Tc]

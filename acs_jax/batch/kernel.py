@@ -5,8 +5,8 @@ recordings) grid — ``jax.vmap`` over parameter sets and recordings of the one 
 Layout: the carried :class:`~acs_jax.filter.state.State` has leading axes ``(P, R)``; the
 inputs of a chunk are time-major ``(Tc, R, ...)`` (:meth:`acs_jax.batch.data.Batch.chunk`)
 and shared by all P parameter sets (a sweep never copies its recordings P times). ``vmap``
-of the scan is a scan of ``vmap_P(vmap_R(step))``; the per-sample coefficients are computed
-for the whole chunk before the time loop (inside the driver).
+of the scan is a scan of ``vmap_P(vmap_R(step))`` (the inputs are saturated for the whole
+chunk before the time loop, inside the driver).
 
 Reducers: :class:`~acs_jax.filter.scan.MetricSums` (:func:`chunk_metric`: the BROAD metric
 sums ``S = Σ_k m_k e_k²`` and ``N = Σ_k m_k`` per pair, Laidig et al. 2021, with the
@@ -15,7 +15,8 @@ array is ever written) and :class:`~acs_jax.filter.scan.Quaternions` (:func:`chu
 
 **The shared clock.** Lanes started together share the correction schedule (its clock
 counts every sample from the first, padding included; the period is the static
-``config.correct_every``). Once every lane has finished coarse alignment, the kernels get
+``config.correct_every``). Once every lane has finished coarse alignment (and seen a sample),
+the kernels get
 ``aligned=True`` and ``clock`` (the schedule phase at the chunk's start, one unbatched
 scalar): one ``lax.cond`` per step then runs either the correction or the propagation-only
 step for all lanes, instead of every lane computing both and selecting. ``clock=None``

@@ -120,10 +120,11 @@ class _Schedule:
         self.aligned, self.shared = False, False
 
     def kernel_args(self, state, start: int) -> dict:
-        # once every pair has finished coarse alignment, the kernel without the alignment
-        # branch gives the same result for less work; with the shared correction clock it
-        # also computes only the kind of step each sample is (one branch for all pairs)
-        if not self.aligned and bool(jnp.all(state.aligned)):
+        # once every pair has finished coarse alignment (and seen a sample: a start from q0 is
+        # aligned at once), the kernel without the alignment branch gives the same result for
+        # less work; with the shared correction clock it also computes only the kind of step
+        # each sample is (one branch for all pairs)
+        if not self.aligned and bool(jnp.all(state.aligned & state.started)):
             self.aligned = True
             ph = np.asarray(jax.device_get(state.phase), np.float64).reshape(-1)
             # lanes started together share the clock; a state from elsewhere may not

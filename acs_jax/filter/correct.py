@@ -76,22 +76,28 @@ def _calibrate(corr, lp_acc, lp_mag, temp) -> Measured:
     return Measured(lp_acc, lp_mag, correct_acc(corr, lp_acc, temp), correct_mag(corr, lp_mag))
 
 
-def measure(p: FilterParams, state: State, prop: Propagated, x: Inputs, corr: Correction | None) -> Measured:
+def measure(p: FilterParams, state: State, prop: Propagated, x: Inputs, corr: Correction | None,
+            started: bool = False) -> Measured:
     """Accelerometer and magnetometer (interval means) low-passed at the correction rate and
-    calibrated (the first sample initialises the low-passes)."""
-    first = ~state.started
+    calibrated (the first sample initialises the low-passes; ``started=True``, static,
+    promises that ``state`` has seen a sample)."""
     dt_c = prop.since.dt
 
     def lp(y, v, cutoff_hz):
-        return jnp.where(first, v, y + alpha(cutoff_hz, dt_c) * (v - y))
+        new = y + alpha(cutoff_hz, dt_c) * (v - y)
+        return new if started else jnp.where(~state.started, v, new)
 
     return _calibrate(corr, lp(state.lp.acc, interval_mean(prop.since), p.lp_acc_hz),
                       lp(state.lp.mag, mag_interval_mean(prop.since), p.lp_mag_hz), x.temp)
 
 
-def hold_measurements(state: State, prop: Propagated, x: Inputs, corr: Correction | None) -> Measured:
+def hold_measurements(state: State, prop: Propagated, x: Inputs, corr: Correction | None,
+                      started: bool = False) -> Measured:
     """:func:`measure` between corrections of an aligned filter: only a first sample (a start
-    from a given ``q0``) touches the low-passes."""
+    from a given ``q0``) touches the low-passes; with ``started=True`` (static: ``state`` has
+    seen a sample) they pass through untouched."""
+    if started:
+        return _calibrate(corr, state.lp.acc, state.lp.mag, x.temp)
     first = ~state.started  # (a first sample is an interval of one: its means are the sample, interval_mean)
     return _calibrate(corr, jnp.where(first, x.acc, state.lp.acc), jnp.where(first, x.mag, state.lp.mag), x.temp)
 

@@ -65,12 +65,15 @@ class Propagated(eqx.Module):
 
 
 def propagate(p: FilterParams, state: State, x: Inputs, c: Coeffs, corr: Correction | None, acc_clip=None,
-              gyr_clip=None, mag_clip=None) -> Propagated:
+              gyr_clip=None, mag_clip=None, started: bool = False) -> Propagated:
     """Gyro low-pass, calibration, attitude propagation and interval sums for one sample.
     ``p`` unwrapped parameters, ``x`` a saturated sample, ``c`` its coefficients,
-    ``acc_clip``/``gyr_clip``/``mag_clip`` whether its readings are clipped (None: no range known)."""
-    first = ~state.started
-    lp_gyr = jnp.where(first, x.gyr, state.lp.gyr + c.a_gyr * (x.gyr - state.lp.gyr))
+    ``acc_clip``/``gyr_clip``/``mag_clip`` whether its readings are clipped (None: no range known);
+    ``started=True`` (static) promises that ``state`` has seen a sample (no first-sample
+    initialisation of the low-pass is traced)."""
+    lp_gyr = state.lp.gyr + c.a_gyr * (x.gyr - state.lp.gyr)
+    if not started:
+        lp_gyr = jnp.where(~state.started, x.gyr, lp_gyr)
     gyr = lp_gyr if corr is None else correct_gyr(corr, lp_gyr, x.temp)
     omega = gyr - state.att.bias
     rest_gyr = hermite_step(REST_SHARPNESS * (1.0 - norm3(omega) / p.rest_gyr_threshold))

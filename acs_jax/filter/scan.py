@@ -3,9 +3,11 @@
 Every caller — one recording, a padded batch, a P × R sweep, the tuner's loss — runs the
 filter through :func:`scan`. It
 
-1. saturates the inputs and computes their per-sample coefficients for the whole chunk
-   (vectorised, outside the time loop);
-2. scans :func:`acs_jax.filter.step.step` over the time axis (axis 0) of ``inputs``;
+1. saturates the inputs for the whole chunk (vectorised, outside the time loop);
+2. scans :func:`acs_jax.filter.step.step` over the time axis (axis 0) of ``inputs``, with each
+   sample's coefficients (:func:`~acs_jax.filter.ops.coefficients`: one ``exp`` per lane)
+   computed inside the loop — a ``(T, P, R)`` array of them, built before the loop, cost
+   5 % of the batched kernel's speed on a CPU (``benchmarks/RESULTS.md``, session 7);
 3. hands every step's :class:`~acs_jax.filter.state.Output` to a **reducer**, which decides
    what survives the loop: every output (:class:`Outputs`, :class:`Quaternions`), the BROAD
    metric sums (:class:`MetricSums`) or the tuner's loss sums
@@ -119,7 +121,8 @@ def scan(params: FilterParams, config: FilterConfig, inputs: Inputs, reducer=Qua
 
     Returns ``(final state, reducer result)``. ``state`` continues an earlier chunk
     (else :func:`~acs_jax.filter.state.init` with ``q0``). ``aux`` (time axis first) is the
-    reducer's per-sample data. ``aligned`` (static) promises the state is aligned; with it
+    reducer's per-sample data. ``aligned`` (static) promises the state is aligned and has seen a sample
+    (:func:`~acs_jax.filter.step.step`); with it
     ``clock`` (the shared schedule phase, unbatched) makes one ``lax.cond`` per step pick
     the kind of step for all lanes of a ``vmap``. ``checkpoint`` (static) is a chunk length
     dividing the time axis: ``jax.checkpoint`` around each chunk (memory for gradients).
@@ -130,12 +133,12 @@ def scan(params: FilterParams, config: FilterConfig, inputs: Inputs, reducer=Qua
     corr = None if calib is None else prepare(calib)
     s0 = init(params, q0) if state is None else state
     x = saturate(inputs)
-    c = coefficients(p, x.dt)
     dtype = x.dt.dtype
 
     def one(carry, xs):
         s, r, clk = carry
-        xi, ci, ai = xs
+        xi, ai = xs
+        ci = coefficients(p, xi.dt)
         if clk is not None and aligned:
             wrap, clk = schedule_tick(config, clk)
             s, out = jax.lax.cond(wrap, lambda s_: step(p, config, s_, xi, corr, ci, True, True),
@@ -147,7 +150,7 @@ def scan(params: FilterParams, config: FilterConfig, inputs: Inputs, reducer=Qua
 
     clk0 = None if clock is None else jnp.asarray(clock, dtype)
     carry0 = (s0, reducer.init(dtype), clk0)
-    xs = (x, c, aux)
+    xs = (x, aux)
     if checkpoint is None:
         (s, r, _), ys = jax.lax.scan(one, carry0, xs, unroll=unroll)
         return s, reducer.finish(r, ys)

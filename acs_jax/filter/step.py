@@ -137,8 +137,10 @@ def step(
     ``config`` static. ``coeffs`` (from :func:`~acs_jax.filter.ops.coefficients` of the
     saturated ``dt``) promises that ``sample`` is already saturated
     (:func:`~acs_jax.filter.ops.saturate`), as the driver does for a whole chunk.
-    ``aligned=True`` (static) promises that ``state`` has finished coarse alignment (the
-    alignment part is then not traced at all). ``corr_now`` (static) promises that this
+    ``aligned=True`` (static) promises that ``state`` has finished coarse alignment and has
+    seen a sample (``state.started``; a start from ``q0`` is aligned before its first sample
+    and does not qualify): the alignment part and the first-sample initialisation of the
+    low-passes are then not traced at all, and the leaves they would write pass through. ``corr_now`` (static) promises that this
     sample is (True) or is not (False) a correction sample; None decides with ``lax.cond``.
     """
     p = params.unwrap()
@@ -155,8 +157,10 @@ def step(
         v = jnp.where(clip_g, (GYR_CLIP_STD * config.gyr_range * sample.dt) ** 2, 0.0)
         att0 = state.att
         state = eqx.tree_at(lambda s_: (s_.att.p_tilt, s_.att.p_yaw), state, (att0.p_tilt + v, att0.p_yaw + v))
-    prop = propagate(p, state, sample, coeffs, corr, clip_a, clip_g, clip_m)
-    t_new = jnp.where(state.started, state.t + sample.dt, 0.0)
+    settled = bool(aligned)  # aligned and started (a static promise): no first sample to handle
+    prop = propagate(p, state, sample, coeffs, corr, clip_a, clip_g, clip_m, started=settled)
+    t_new = state.t + sample.dt if settled else jnp.where(state.started, state.t + sample.dt, 0.0)
+    started = state.started if settled else jnp.asarray(True)
 
     def held(new: State) -> State:
         """A missing (invalid) sample leaves the state as it was; the schedule's clock runs on.
@@ -167,25 +171,25 @@ def step(
                      t=new.t, phase=phase, aligned=new.aligned, started=new.started)
 
     def corrected(_):
-        m = measure(p, state, prop, sample, corr)
+        m = measure(p, state, prop, sample, corr, started=settled)
         skip_m = None if clip_m is None else prop.since.mag_clip > 0  # a clipped magnetometer sample in the interval
         att, lp, refs, gates, rest_acc = correct(p, state, prop, m, use_mag, clip_a is not None, skip_m, clip_g is not None)
         z, z3 = jnp.zeros_like(t_new), jnp.zeros_like(prop.since.acc_sum)
         since = Interval(n=z, dt=z, phi=z3, acc_sum=z3, acc_x=z3, mag_sum=z3, phi_sum=z3, rest_acc=rest_acc, acc_clip=z,
                          gyr_clip=z, mag_clip=z)
         return held(State(att=att, lp=lp, mag_ref=refs, since=since, gates=gates, align=state.align, t=t_new,
-                          phase=phase, aligned=state.aligned, started=jnp.asarray(True)))
+                          phase=phase, aligned=state.aligned, started=started))
 
     def between(_):
         # an aligned filter between corrections: only the propagation counts
         # (reached only by aligned states: only a first sample, a start from q0, moves the low-passes)
-        m = hold_measurements(state, prop, sample, corr)
+        m = hold_measurements(state, prop, sample, corr, started=settled)
         att = Attitude(q=renormalize(prop.q_p), p_tilt=state.att.p_tilt, p_yaw=state.att.p_yaw,
                                   bias=state.att.bias, p_bias=state.att.p_bias)
         lp = LowPass(gyr=prop.lp_gyr, acc=m.lp_acc, mag=m.lp_mag, acc_earth=state.lp.acc_earth,
                      acc_earth_rate=state.lp.acc_earth_rate)
         return held(State(att=att, lp=lp, mag_ref=state.mag_ref, since=prop.since, gates=state.gates,
-                          align=state.align, t=t_new, phase=phase, aligned=state.aligned, started=jnp.asarray(True)))
+                          align=state.align, t=t_new, phase=phase, aligned=state.aligned, started=started))
 
     def filtered(_):
         if corr_now is True:
