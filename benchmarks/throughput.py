@@ -5,8 +5,9 @@ Measures, on one device (CPU or GPU):
 * the chunk kernel (filter + BROAD metric reduced in the scan) over P parameter sets ×
   R recordings × T samples, device-resident synthetic inputs: samples/s vs batch size
   B = P·R, chunk length, ``unroll`` and T (number of chunks streamed);
-* the filter alone at the best configuration (``chunk_quat``: every attitude written, no
-  metric — the same work VQF's ``updateBatch`` does);
+* the filter alone (``chunk_quat``: every attitude written, no metric — the same work VQF's
+  ``updateBatch`` does) at its best configuration (CPU: each of the kernel's configurations;
+  GPU: the kernel's best);
 
 (both kernels are ``jax.vmap`` over parameter sets and recordings of the one scan driver,
 ``acs_jax.filter.scan.scan``, with the ``MetricSums`` / ``Quaternions`` reducers; after the
@@ -165,29 +166,39 @@ def main() -> int:
     res["samples_per_s"] = best["samples_per_s"]
     res["best_config"] = {k: best[k] for k in ("P", "R", "B", "chunk", "unroll", "T")}
 
-    # ---- filter only (like VQF's updateBatch: attitudes out, no metric), best config -------
-
-    P, R, Tc, unroll = best["P"], best["R"], best["chunk"], best["unroll"]
-    params, state, inp, ref = placed_chunk(P, R, Tc)
-    state, _ = chunk_metric(params, config, state, inp, ref, unroll=unroll)  # align every pair
-    assert bool(jax.numpy.all(state.aligned & state.started))
-    state, qs = chunk_quat(params, config, state, inp, unroll=unroll, aligned=True, clock=clock_array(config, Tc))
-    qs.block_until_ready()
-    box = [state, 2 * Tc]
-
-    def go_q():
-        st, t_ = box
-        for _ in range(4):
-            st, qs = chunk_quat(params, config, st, inp, unroll=unroll, aligned=True, clock=clock_array(config, t_))
-            t_ += Tc
+    # ---- filter only (like VQF's updateBatch: attitudes out, no metric) ---------------------
+    # at its own best configuration: on a CPU every configuration above is timed (the metric
+    # kernel's best P need not be the filter's: both are close, and which wins changes from
+    # run to run); on a GPU only the metric kernel's best (device time is scarce)
+    cand = [(r["P"], r["R"], r["chunk"], r["unroll"]) for r in rows if r["P"] > 1 and r["T"] == r["chunk"]]
+    cand = [(best["P"], best["R"], best["chunk"], best["unroll"])] if gpu else sorted(set(cand))
+    fo_rows = []
+    for P, R, Tc, unroll in cand:
+        params, state, inp, ref = placed_chunk(P, R, Tc)
+        state, _ = chunk_metric(params, config, state, inp, ref, unroll=unroll)  # align every pair
+        assert bool(jax.numpy.all(state.aligned & state.started))
+        state, qs = chunk_quat(params, config, state, inp, unroll=unroll, aligned=True, clock=clock_array(config, Tc))
         qs.block_until_ready()
-        box[:] = [st, t_]
+        box = [state, 2 * Tc]
 
-    t = timed(go_q, repeat=2 if gpu else 5)
-    res["filter_only_samples_per_s"] = P * R * Tc * 4 / t
-    res["filter_only_config"] = {"P": P, "R": R, "B": P * R, "chunk": Tc, "unroll": unroll, "T": Tc * 4,
+        def go_q():
+            st, t_ = box
+            for _ in range(4):
+                st, qs = chunk_quat(params, config, st, inp, unroll=unroll, aligned=True, clock=clock_array(config, t_))
+                t_ += Tc
+            qs.block_until_ready()
+            box[:] = [st, t_]
+
+        t = timed(go_q, repeat=2 if gpu else 5)
+        fo_rows.append({"P": P, "R": R, "B": P * R, "chunk": Tc, "unroll": unroll, "T": Tc * 4,
+                        "samples_per_s": P * R * Tc * 4 / t})
+        print(f"  filter only (chunk_quat) P={P} R={R}: {fo_rows[-1]['samples_per_s']:.3g} samples/s", file=sys.stderr)
+        del params, state, inp, ref
+    fo = max(fo_rows, key=lambda r: r["samples_per_s"])
+    res["filter_only"] = fo_rows
+    res["filter_only_samples_per_s"] = fo["samples_per_s"]
+    res["filter_only_config"] = {**{k: fo[k] for k in ("P", "R", "B", "chunk", "unroll", "T")},
                                  "note": "chunk_quat: (T, P, R, 4) attitudes written, no metric (as VQF's updateBatch)"}
-    print(f"  filter only (chunk_quat) P={P} R={R}: {res['filter_only_samples_per_s']:.3g} samples/s", file=sys.stderr)
 
     # ---- bandwidth floor ----------------------------------------------------------------
     io = INPUT_BYTES + REF_BYTES
