@@ -15,10 +15,9 @@ array is ever written) and :class:`~acs_jax.filter.scan.Quaternions` (:func:`chu
 
 **The shared clock.** Lanes started together share the correction schedule (its clock
 counts every sample from the first, padding included; the period is the static
-``config.correct_every``). Once every lane has finished coarse alignment (and seen a sample),
-the kernels get
-``aligned=True`` and ``clock`` (the schedule phase at the chunk's start, one unbatched
-scalar): one ``lax.cond`` per step then runs either the correction or the propagation-only
+``config.correct_every``). Once every lane has finished coarse alignment (and seen a
+sample), the kernels get ``aligned=True`` and ``clock`` (the schedule phase at the chunk's
+start, one unbatched scalar): one ``lax.cond`` per step then runs either the correction or the propagation-only
 step for all lanes, instead of every lane computing both and selecting. ``clock=None``
 with ``aligned=True`` lets every lane decide for itself (same results).
 

@@ -121,9 +121,8 @@ def scan(params: FilterParams, config: FilterConfig, inputs: Inputs, reducer=Qua
 
     Returns ``(final state, reducer result)``. ``state`` continues an earlier chunk
     (else :func:`~acs_jax.filter.state.init` with ``q0``). ``aux`` (time axis first) is the
-    reducer's per-sample data. ``aligned`` (static) promises the state is aligned and has seen a sample
-    (:func:`~acs_jax.filter.step.step`); with it
-    ``clock`` (the shared schedule phase, unbatched) makes one ``lax.cond`` per step pick
+    reducer's per-sample data. ``aligned`` (static) promises the state is aligned and has
+    seen a sample (:func:`~acs_jax.filter.step.step`); with it ``clock`` (the shared schedule phase, unbatched) makes one ``lax.cond`` per step pick
     the kind of step for all lanes of a ``vmap``. ``checkpoint`` (static) is a chunk length
     dividing the time axis: ``jax.checkpoint`` around each chunk (memory for gradients).
     Not jitted: callers jit it with ``config``, ``reducer``, ``aligned``, ``checkpoint``

@@ -140,8 +140,9 @@ def step(
     ``aligned=True`` (static) promises that ``state`` has finished coarse alignment and has
     seen a sample (``state.started``; a start from ``q0`` is aligned before its first sample
     and does not qualify): the alignment part and the first-sample initialisation of the
-    low-passes are then not traced at all, and the leaves they would write pass through. ``corr_now`` (static) promises that this
-    sample is (True) or is not (False) a correction sample; None decides with ``lax.cond``.
+    low-passes are then not traced at all, and the leaves they would write pass through.
+    ``corr_now`` (static) promises that this sample is (True) or is not (False) a correction
+    sample; None decides with ``lax.cond``.
     """
     p = params.unwrap()
     if coeffs is None:
