@@ -72,7 +72,7 @@ def main() -> int:
     import numpy as np
 
     from acs_jax.batch import batch_mesh, make_batch, run_grid
-    from acs_jax.batch.kernel import chunk_metric, chunk_quat, clock_array
+    from acs_jax.batch.kernel import chunk_metric, chunk_quat, clock_array, settled
     from acs_jax.batch.sweep import grid_params, sweep
     from acs_jax.filter import FilterConfig, FilterParams
 
@@ -126,7 +126,7 @@ def main() -> int:
         # after the first chunk every pair has finished coarse alignment: time the kernel
         # that real runs (run_grid) switch to then, with the shared correction clock
         # (compiled here, outside the timing)
-        aligned = bool(jax.numpy.all(state.aligned & state.started))
+        aligned = settled(state)
         kw = (lambda t_: {"aligned": True, "clock": clock_array(config, t_)}) if aligned else (lambda t_: {})
         state, s = chunk_metric(params, config, state, inp, ref, unroll=unroll, **kw(Tc))
         s.n.block_until_ready()
@@ -150,7 +150,7 @@ def main() -> int:
         P, R, Tc, unroll = 48, 21, 1024, 1
         params, state, inp, ref = synthetic_chunk(P, R, Tc)
         state, s = chunk_metric(params, config, state, inp, ref, unroll=unroll)
-        aligned = bool(jax.numpy.all(state.aligned & state.started))
+        aligned = settled(state)
         kw = (lambda t_: {"aligned": True, "clock": clock_array(config, t_)}) if aligned else (lambda t_: {})
         state, s = chunk_metric(params, config, state, inp, ref, unroll=unroll, **kw(Tc))
         n = 977
@@ -170,13 +170,15 @@ def main() -> int:
     # at its own best configuration: on a CPU every configuration above is timed (the metric
     # kernel's best P need not be the filter's: both are close, and which wins changes from
     # run to run); on a GPU only the metric kernel's best (device time is scarce)
-    cand = [(r["P"], r["R"], r["chunk"], r["unroll"]) for r in rows if r["P"] > 1 and r["T"] == r["chunk"]]
-    cand = [(best["P"], best["R"], best["chunk"], best["unroll"])] if gpu else sorted(set(cand))
+    if gpu:
+        cand = [(best["P"], best["R"], best["chunk"], best["unroll"])]
+    else:
+        cand = sorted({(r["P"], r["R"], r["chunk"], r["unroll"]) for r in rows if r["P"] > 1 and r["T"] == r["chunk"]})
     fo_rows = []
     for P, R, Tc, unroll in cand:
         params, state, inp, ref = placed_chunk(P, R, Tc)
         state, _ = chunk_metric(params, config, state, inp, ref, unroll=unroll)  # align every pair
-        assert bool(jax.numpy.all(state.aligned & state.started))
+        assert settled(state)
         state, qs = chunk_quat(params, config, state, inp, unroll=unroll, aligned=True, clock=clock_array(config, Tc))
         qs.block_until_ready()
         box = [state, 2 * Tc]

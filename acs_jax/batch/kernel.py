@@ -42,13 +42,20 @@ from acs_jax.filter.params import FilterParams
 from acs_jax.filter.scan import MetricSums, Quaternions, Reference, Sums, scan
 from acs_jax.filter.state import State, init
 
-__all__ = ["Sums", "init_grid", "chunk_metric", "chunk_quat", "grid_scan", "schedule_phase"]
+__all__ = ["Sums", "init_grid", "chunk_metric", "chunk_quat", "grid_scan", "schedule_phase", "settled"]
 
 
 def init_grid(params: FilterParams, R: int) -> State:
     """Initial state of every (p, r) pair: ``params`` has raw leaves of shape (P,)."""
     s = jax.vmap(lambda p: init(p))(params)
     return jax.tree.map(lambda a: jnp.broadcast_to(a[:, None], (a.shape[0], R) + a.shape[1:]), s)
+
+
+def settled(state: State) -> bool:
+    """Whether every lane of ``state`` may take the kernels' ``aligned=True`` (the promise of
+    :func:`acs_jax.filter.step.step`: coarse alignment finished **and** a sample seen; a start
+    from ``q0`` is aligned before its first sample). Reads the state back to the host."""
+    return bool(jnp.all(state.aligned & state.started))
 
 
 def schedule_phase(config: FilterConfig, samples: int) -> int:

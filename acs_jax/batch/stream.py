@@ -29,7 +29,7 @@ import numpy as np
 
 from acs_jax.batch import shard
 from acs_jax.batch.data import Batch, Reference
-from acs_jax.batch.kernel import chunk_metric, chunk_quat, clock_array, init_grid, schedule_phase
+from acs_jax.batch.kernel import chunk_metric, chunk_quat, clock_array, init_grid, schedule_phase, settled
 from acs_jax.calibration.model import Calibration
 from acs_jax.filter.config import FilterConfig
 from acs_jax.filter.inputs import Inputs
@@ -124,7 +124,7 @@ class _Schedule:
         # aligned at once), the kernel without the alignment branch gives the same result for
         # less work; with the shared correction clock it also computes only the kind of step
         # each sample is (one branch for all pairs)
-        if not self.aligned and bool(jnp.all(state.aligned & state.started)):
+        if not self.aligned and settled(state):
             self.aligned = True
             ph = np.asarray(jax.device_get(state.phase), np.float64).reshape(-1)
             # lanes started together share the clock; a state from elsewhere may not
