@@ -170,6 +170,22 @@ class FilterSource:
         self.params_spec, self.config_spec, self.calib_spec = params, config, calib
         self._loaded = None
         self._calib = None
+        self._six_axis = None
+
+    def for_mode(self, use_mag: bool) -> "FilterSource":
+        """This source as a run in that mode takes it. Without parameters (the defaults), a
+        6-axis run (``use_mag`` False, or a given config with ``use_mag = false``) takes the
+        6-axis defaults, ``configs/default_6d.toml`` (:func:`acs_jax.config.default_params_file`);
+        every other source is returned as it is. Reads nothing and imports no JAX."""
+        if self.params_spec is not None:
+            return self
+        if use_mag and (self.config_spec is None or getattr(self.config_spec, "use_mag", True)):
+            return self
+        if self._six_axis is None:
+            from acs_jax.config import default_params_file
+
+            self._six_axis = FilterSource(default_params_file(False), self.config_spec, self.calib_spec)
+        return self._six_axis
 
     @staticmethod
     def _is_path(x) -> bool:
@@ -327,6 +343,7 @@ def start_c_build(src: FilterSource, use_mag: bool, dt_med: float | None = None)
     """Start exporting and compiling the C filter for ``src`` in a helper process (JAX is
     imported there, not here) unless the index has it; :func:`_c_filter` waits for it. The
     command line starts it before reading the recording, so both run at once."""
+    src = src.for_mode(use_mag)
     if not have_compiler() or not _files_only(src):
         return
     key = src.c_key(use_mag, dt_med)
@@ -356,6 +373,7 @@ def _build_child(argv) -> int:
 def _c_filter(src: FilterSource, use_mag: bool, dt_med: float | None = None):
     """``(runner with .run(g, a, m, temp, dt) -> (q, rpy), effective use_mag)``: the indexed
     library if there is one; else built in a helper process (files and defaults) or here."""
+    src = src.for_mode(use_mag)
     key = src.c_key(use_mag, dt_med)
     entry = _index_entry(key)
     if entry is None and key is not None and _files_only(src) and have_compiler():
@@ -519,6 +537,7 @@ def filter_quaternions(src: FilterSource, gyr, acc, mag=None, temp=None, dt=None
     ``use_mag`` False (or ``mag`` None) runs 6-axis; a ``[config] use_mag = false`` does too."""
     b = choose_backend(backend)
     use_mag = bool(use_mag and mag is not None)
+    src = src.for_mode(use_mag)  # no --params: the defaults of the mode (6-axis: configs/default_6d.toml)
     if notes is not None:
         w = schedule_warning(src, dt)
         if w:

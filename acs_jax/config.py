@@ -27,10 +27,20 @@ import numpy as np
 
 from acs_jax.atomic import atomic_write
 
-__all__ = ["read_toml", "dump_toml", "write_toml", "REPO_ROOT", "CONFIG_DIR"]
+__all__ = ["read_toml", "dump_toml", "write_toml", "REPO_ROOT", "CONFIG_DIR", "DEFAULT_FILES", "default_params_file"]
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 CONFIG_DIR = Path(__file__).resolve().parent / "_configs" if (Path(__file__).resolve().parent / "_configs").is_dir() else REPO_ROOT / "configs"  # a wheel's copy (setup.py), else the checkout's
+
+# the shipped default parameter files, by mode (use_mag): what a run without --params uses
+DEFAULT_FILES = {True: "default.toml", False: "default_6d.toml"}
+
+
+def default_params_file(use_mag: bool = True) -> Path:
+    """The shipped default parameter file of a mode: ``configs/default.toml`` (9-axis, the
+    values of ``FilterParams.default()``) or ``configs/default_6d.toml`` (6-axis: the same
+    file with the Butterworth damping of the earth-frame low-pass and ``use_mag = false``)."""
+    return CONFIG_DIR / DEFAULT_FILES[bool(use_mag)]
 
 
 def read_toml(path: str | Path) -> dict:

@@ -24,6 +24,9 @@ Groups:
   :mod:`acs_jax.metrics_align` (constant body misalignment and earth heading offset
   fitted per trial on each filter's own output), since the robot frames are neither the
   IMU's nor magnetic north.
+* **qmt full body** (``qmt_fullbody/``: 16 body-worn 6-axis units, 100 Hz walking; the
+  reference is the vendor's own estimate in each segment's frame): 6D only, scored with the
+  fitted misalignment as Rasteiro. No tuning and no default was chosen on it.
 * **Simulated magnetic disturbances** (:mod:`acs_jax.sim`: the trajectory builder, the
   BMI088 + BMM150 sensor model with its magnetometer calibrated by the unit's true hard/soft
   iron, the dipole field of :func:`acs_jax.sim.hexapod.convert.dipole_field_uT`): dipoles
@@ -34,7 +37,7 @@ Per group: mean over its trials of the 9D total, 9D heading and 6D inclination R
 BROAD metric over the evaluation mask), and the worst trial's 9D heading RMSE divided by
 VQF online's on the same trial (issue 15's "no heading collapse": ≤ 2).
 
-    python benchmarks/generalisation.py [--quick] [--seeds N] [--json OUT] [--only broad,decimated,rasteiro,sim]
+    python benchmarks/generalisation.py [--quick] [--seeds N] [--json OUT] [--only broad,decimated,rasteiro,qmt,sim]
 
 Prints the tables (plain and markdown) and writes JSON (per-trial values).
 Nothing is cached.
@@ -217,6 +220,34 @@ def rasteiro_trials(quick: bool):
     return out
 
 
+def qmt_trials(quick: bool):
+    """qmt's full-body example (``qmt_fullbody/``, MIT, TU Berlin): 16 body-worn 6-axis units,
+    100 s of walking and arm motion at 100 Hz, no magnetometer. The reference is each unit's
+    ``quat``, the vendor's own estimate expressed in its segment's frame (a constant rotation
+    away from the sensor frame, 108-156 deg here), so it is scored like Rasteiro, with the
+    misalignment and heading offset fitted per trial (:mod:`acs_jax.metrics_align`). The
+    first 3 s are not scored. 6-axis only: the 9D cells are NaN."""
+    import scipy.io as sio
+
+    from acs_jax.recording import Recording
+
+    f = data_root() / "qmt_fullbody" / "full_body_example_data.mat"
+    if not f.exists():
+        print(f"qmt: {f} not found, skipped", flush=True)
+        return []
+    d = sio.loadmat(f, squeeze_me=True, struct_as_record=False)
+    t = np.asarray(d["t"], np.float64) - float(d["t"][0])
+    names = [k for k in d if not k.startswith("__") and k != "t"]
+    out = []
+    for k in names[:4] if quick else names:
+        s = d[k]
+        rec = Recording(t=t, gyr=np.asarray(s.gyr, np.float64), acc=np.asarray(s.acc, np.float64),
+                        quat_ref=np.asarray(s.quat, np.float64), eval_mask=t > 3.0, name=f"qmt/{k}", frame="enu",
+                        source=str(f))
+        out.append((rec, ["qmt full body/100Hz"]))
+    return out
+
+
 # ---------------------------------------------------------------------------- simulated disturbances
 from acs_jax.sim.disturbances import (  # noqa: E402  (moved to the library; the tuner simulates other seeds)
     SCENARIOS, SIM_FIELD, SIM_HZ, dipole_field_uT, disturbance_recordings, sim_ideal)
@@ -248,6 +279,9 @@ def evaluate(trials, methods, align: bool, per_trial: dict, timings: dict, tag: 
         for rec, _ in trials:
             row = {}
             for use_mag in (True, False):
+                if use_mag and rec.mag is None:  # a 6-axis recording: no 9D cell
+                    row["9D"] = {"total": float("nan"), "heading": float("nan"), "inclination": float("nan")}
+                    continue
                 try:
                     m = score(fn(rec, use_mag), rec, use_mag, align)
                 except Exception as e:  # a peer failing on one file must not end the run
@@ -312,7 +346,7 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true",
                     help="one BROAD trial per group, Rasteiro eV50p and V1000 only, one seed per simulated scenario")
     ap.add_argument("--seeds", type=int, default=3, help="simulated trials per scenario and rate (default 3)")
-    ap.add_argument("--only", default="broad,decimated,rasteiro,sim", help="comma-separated parts to run")
+    ap.add_argument("--only", default="broad,decimated,rasteiro,qmt,sim", help="comma-separated parts to run")
     ap.add_argument("--json", default=str(ROOT / "benchmarks" / "results" / "generalisation.json"))
     args = ap.parse_args(argv)
     parts = set(args.only.split(","))
@@ -343,6 +377,13 @@ def main(argv=None):
         evaluate(trials, methods, True, per_trial, timings, "rasteiro")
         for r, gs in trials:
             groups.setdefault(f"Rasteiro {gs[0]}", []).append(r.name)
+    if "qmt" in parts:
+        trials = qmt_trials(args.quick)
+        print(f"qmt full body: {len(trials)} trials", flush=True)
+        if trials:
+            evaluate(trials, methods, True, per_trial, timings, "qmt")
+        for r, gs in trials:
+            groups.setdefault(gs[0], []).append(r.name)
     if "sim" in parts:
         trials = sim_trials(args.quick, args.seeds)
         print(f"simulated: {len(trials)} trials", flush=True)

@@ -18,7 +18,8 @@ FORMAT_HELP = ("input format: broad (.hdf5/.mat), csv (default layout t,gyr_x..,
 def add_input_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--format", metavar="FMT", default=None, help=FORMAT_HELP)
     p.add_argument("--params", metavar="FILE", default=None,
-                   help="filter parameters: a TOML file with a [filter] table (default: configs/default.toml values)")
+                   help="filter parameters: a TOML file with a [filter] table (default: configs/default.toml; a 6-axis "
+                        "run, --no-mag or a recording without magnetometer, takes configs/default_6d.toml)")
     p.add_argument("--calib", metavar="FILE", default=None,
                    help="sensor calibration: a TOML file with a [calibration] table, applied before the filter")
     p.add_argument("--force-calib", action="store_true",

@@ -128,7 +128,7 @@ def evaluate_recordings(recs, src, calib=None, use_mag: bool = True, batch: int 
                 if progress is not None:
                     progress.update(1)
             return results
-        params, cfg, calib = src.load()
+        loaded = {m: src.for_mode(m).load() for m in (True, False)}  # 6-axis defaults: configs/default_6d.toml
     except SourceError as e:
         raise CLIError(f"--{e.option} {e.path}: {e.reason}") from None
     import jax
@@ -143,6 +143,7 @@ def evaluate_recordings(recs, src, calib=None, use_mag: bool = True, batch: int 
     for L, idx in buckets(recs, COMPILE_COST_SAMPLES):
         for mode_mag in (True, False):
             sel = [k for k in idx if (use_mag and recs[k].has_mag) == mode_mag]
+            params, cfg, calib = loaded[mode_mag]
             c = cfg.replace(use_mag=bool(cfg.use_mag and mode_mag))
             for s in range(0, len(sel), batch):
                 part = sel[s:s + batch]

@@ -18,7 +18,12 @@ DIR. Build it with any C99 compiler, e.g.
 def register(sub) -> None:
     p = sub.add_parser("export-firmware", help="export the frozen filter as C99 firmware", description=HELP,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--params", required=True, type=Path, help="parameter TOML with a [filter] table (e.g. configs/default.toml or a tuned file)")
+    p.add_argument("--params", type=Path, default=None,
+                   help="parameter TOML with a [filter] table, e.g. a tuned file (default: configs/default.toml; "
+                        "with --no-mag configs/default_6d.toml)")
+    p.add_argument("--no-mag", action="store_true",
+                   help="6-axis firmware: the C's settings default to use_mag = 0, and without --params the "
+                        "6-axis defaults (configs/default_6d.toml) are exported")
     p.add_argument("--calib", type=Path, default=None,
                    help="TOML with a [calibration] table (default: the --params file's, if it has one; else identity)")
     p.add_argument("--rate", type=float, default=100.0,
@@ -39,7 +44,10 @@ def _load_calib(path: Path):
 
 
 def run(args) -> int:
-    from acs_jax.config import read_toml
+    from acs_jax.config import default_params_file, read_toml
+
+    if args.params is None:
+        args.params = default_params_file(not args.no_mag)
     from acs_jax.filter.files import load_filter_params
     from acs_jax.export.firmware import export_firmware
 
@@ -54,6 +62,8 @@ def run(args) -> int:
             config = load_filter_config(args.params)
     except (KeyError, ValueError) as e:
         raise CLIError(str(e.args[0] if e.args else e)) from None
+    if args.no_mag and config is not None:
+        config = config.replace(use_mag=False)
     if not (args.rate > 0):
         raise CLIError(f"--rate must be > 0 Hz, got {args.rate}")
     calib_path = args.calib

@@ -54,7 +54,7 @@ def register(subparsers) -> None:
                    "see acs-jax estimate --help)")
     p.add_argument("--params", metavar="FILE",
                    help="TOML file whose [filter] table fixes the parameters not swept and whose [config] table sets the "
-                        "filter's structure (correct_every, use_mag) for every set (default: built-in defaults)")
+                        "filter's structure (correct_every, use_mag) for every set (default: configs/default.toml; with --no-mag configs/default_6d.toml)")
     p.add_argument("--calib", metavar="FILE", help="sensor calibration ([calibration] TOML) applied to every recording")
     p.add_argument("--param", action="append", metavar="NAME=START:STOP:NUM",
                    help="sweep FilterParams field NAME over NUM values from START to STOP (repeat for a 2-D or larger grid); "
@@ -193,7 +193,7 @@ def main(args) -> int:
         except (KeyError, ValueError) as e:
             raise CLIError(f"--param {text}: {e.args[0] if e.args else e}") from None
     try:
-        base, config = load_filter(s.get("params"))
+        base, config = load_filter(s.get("params"), use_mag=not s.get("no_mag"))  # no --params: the mode's defaults
         params, points = grid_params(base, axes)
     except ValueError as e:
         raise CLIError(f"--params {s.get('params')}: {e}" if s.get("params") else str(e)) from None

@@ -10,9 +10,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from acs_jax.config import read_toml, write_toml
+from acs_jax.config import DEFAULT_FILES, default_params_file, read_toml, write_toml
 
-__all__ = ["load_filter", "load_filter_params", "load_filter_config", "save_filter_params", "PARAM_FILE_TABLES"]
+__all__ = ["load_filter", "load_filter_params", "load_filter_config", "save_filter_params", "PARAM_FILE_TABLES",
+           "DEFAULT_FILES", "default_params_file"]
 
 
 # tables a parameter file may hold beside [filter] and [config] (read by other modules)
@@ -38,15 +39,21 @@ def _param_tables(path) -> dict:
     return d
 
 
-def load_filter(path: str | Path | None = None, dtype=None):
+def load_filter(path: str | Path | None = None, dtype=None, *, use_mag: bool = True):
     """``(FilterParams, FilterConfig)`` from a parameter file's ``[filter]`` and ``[config]``
-    tables (defaults if ``path`` is None; a missing ``[config]`` gives the default config).
-    Fields missing from ``[filter]`` take their defaults; unknown tables and keys are errors."""
+    tables (a missing ``[config]`` gives the default config). Fields missing from ``[filter]``
+    take their defaults; unknown tables and keys are errors.
+
+    ``path`` None: the shipped defaults of the mode (:func:`default_params_file`): 9-axis
+    :meth:`FilterParams.default` with the schedule set in Hz, or with ``use_mag=False`` the
+    6-axis set of ``configs/default_6d.toml``. ``use_mag`` has no effect on a given file."""
     import jax.numpy as jnp
 
     from acs_jax.filter.config import FilterConfig
     from acs_jax.filter.params import FilterParams
 
+    if path is None and not use_mag:
+        path = default_params_file(False)
     if path is None:  # the shipped defaults (configs/default.toml): the schedule set in Hz
         return FilterParams.default(jnp.float32 if dtype is None else dtype), FilterConfig.shipped()
     d = _param_tables(path)
@@ -56,15 +63,17 @@ def load_filter(path: str | Path | None = None, dtype=None):
     return FilterParams.from_toml_table(d["filter"], dtype=dtype, source=str(path)), cfg
 
 
-def load_filter_params(path: str | Path | None = None, dtype=None):
+def load_filter_params(path: str | Path | None = None, dtype=None, *, use_mag: bool = True):
     """:class:`FilterParams` of :func:`load_filter`."""
-    return load_filter(path, dtype)[0]
+    return load_filter(path, dtype, use_mag=use_mag)[0]
 
 
-def load_filter_config(path: str | Path | None = None):
+def load_filter_config(path: str | Path | None = None, *, use_mag: bool = True):
     """:class:`FilterConfig` of :func:`load_filter`."""
     from acs_jax.filter.config import FilterConfig
 
+    if path is None and not use_mag:
+        path = default_params_file(False)
     if path is None:
         return FilterConfig.shipped()
     d = _param_tables(path)

@@ -51,13 +51,15 @@ def split(n: int, val_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarra
 
 
 def initial_params(cfg: TuneConfig) -> FilterParams:
-    p = load_filter(cfg.init_file)[0] if cfg.init_file is not None else FilterParams.default()
+    """The start (and prior) of the tuning: the start file's ``[filter]``; without one, the
+    shipped defaults of the mode (6-axis: ``configs/default_6d.toml``); then ``init_values``."""
+    p = load_filter(cfg.init_file, use_mag=bool(cfg.settings.use_mag))[0]
     return p.replace(**cfg.init_values) if cfg.init_values else p
 
 
 def filter_config(cfg: TuneConfig) -> FilterConfig:
-    """The structure tuned for: the start file's ``[config]`` (default if none), 9D/6D from ``[tune] use_mag``."""
-    c = load_filter(cfg.init_file)[1] if cfg.init_file is not None else FilterConfig.shipped()
+    """The structure tuned for: the start file's ``[config]`` (the mode's defaults if none), 9D/6D from ``[tune] use_mag``."""
+    c = load_filter(cfg.init_file, use_mag=bool(cfg.settings.use_mag))[1]
     return c.replace(use_mag=bool(cfg.settings.use_mag))
 
 
