@@ -334,7 +334,7 @@ def tables(summary: dict, markdown: bool) -> str:
         for g, row in summary.items():
             vals = [row.get(m, {}).get(key, float("nan")) for m in METHODS]
             if markdown:
-                lines.append(f"| {g} | {row['trials']} | " + " | ".join(f"{v:.2f}" for v in vals) + " |")
+                lines.append(f"| {g} | {row['trials']} | " + " | ".join(f"{v:.2f}" if np.isfinite(v) else "–" for v in vals) + " |")
             else:
                 lines.append(f"{g:38s} {row['trials']:3d} " + " ".join(f"{v:10.2f}" for v in vals))
         lines.append("")

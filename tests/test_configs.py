@@ -29,7 +29,7 @@ def kind(path: Path) -> str:
 
 def test_configs_exist():
     names = {p.relative_to(CONFIG_DIR).as_posix() for p in ALL}
-    for required in ("default.toml", "broad.toml", "broad_6d.toml", "tuned_broad.toml", "tuned_broad_6d.toml",
+    for required in ("default.toml", "default_6d.toml", "broad.toml", "broad_6d.toml", "tuned_broad.toml", "tuned_broad_6d.toml",
                      "hexapod_sim.toml", "paper_nesl.toml", "sensors/nesl_ars.toml", "formats/fusion_xio.toml"):
         assert required in names
 
