@@ -178,7 +178,10 @@ def fit(groups, held: str | None, use_mag: bool, args, parts_cache: dict):
     s = TrainSettings(steps=args.steps, lr=args.lr, lr_final=0.1, clip=1.0, seed=0, chunk=64,
                       eval_every=args.eval_every, patience=args.patience, use_mag=use_mag,
                       prior_weight=args.prior_weight)
-    tr = CorpusTrainer(FilterParams.default(), free, parts, spec, s, relative=True)
+    from acs_jax.filter.files import load_filter
+
+    start = load_filter(None, use_mag=use_mag)[0]  # the mode's shipped defaults (6D: configs/default_6d.toml)
+    tr = CorpusTrainer(start, free, parts, spec, s, relative=True, reduce=args.reduce, temperature=args.temperature)
     res = tr.fit(log=log)
     return tr, res
 
@@ -201,7 +204,7 @@ def save(path: Path, tr, res, use_mag, held, meta_extra):
     meta = {"made_by": "benchmarks/corpus_tuning.py", "mode": "9D" if use_mag else "6D",
             "held_out_group": held or "none (all groups)",
             "trained_on": [p.name for p in tr.parts], "free": list(tr.free.filter),
-            "prior_weight": float(tr.s.prior_weight), "steps_done": res.steps_done, "best_step": res.best_step,
+            "prior_weight": float(tr.s.prior_weight), "reduce": tr.reduce, "steps_done": res.steps_done, "best_step": res.best_step,
             "train_deg": best["train"], "inner_val_deg": best["val"] if best["val"] is not None else float("nan"),
             "date": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")}
     meta.update(meta_extra)
@@ -223,6 +226,11 @@ def main(argv=None):
     ap.add_argument("--patience", type=int, default=2)
     ap.add_argument("--lr", type=float, default=0.08)
     ap.add_argument("--prior-weight", type=float, default=1e-3)
+    ap.add_argument("--reduce", choices=("mean", "worst"), default="mean",
+                    help="corpus loss over the training parts: mean of the relative changes, or their smooth "
+                         "maximum (group-robust: a step must help the part that gains least); 'worst' also selects "
+                         "on the worst part's inner validation, so a set worse than the defaults on any part is never kept")
+    ap.add_argument("--temperature", type=float, default=0.02, help="--reduce worst: temperature of the smooth maximum")
     ap.add_argument("--seeds", type=int, default=3, help="benchmark sim seeds to evaluate on (0 … N−1)")
     ap.add_argument("--folds", default="BROAD,Rasteiro,sim,all")
     ap.add_argument("--json", default=None)
@@ -252,12 +260,14 @@ def main(argv=None):
     evals = eval_trials(args.quick, args.seeds)
     log("evaluation groups: " + ", ".join(f"{k} ({len(v[0])})" for k, v in evals.items()))
     folds = [f for f in args.folds.split(",") if f]
-    defaults = FilterParams.default()
+    from acs_jax.filter.files import load_filter
+
     shipped = FilterConfig.shipped()
     out = {"benchmark": "corpus_tuning", "modes": {}}
     parts_cache: dict = {}
     for mode in args.modes.split(","):
         use_mag = mode.lower() == "9d"
+        defaults = load_filter(None, use_mag=use_mag)[0]  # 6D: configs/default_6d.toml
         res_mode = {"reference": {}, "folds": {}}
         # defaults and VQF online on every evaluation group (they do not depend on the fold)
         for eg, (trials, align) in evals.items():
@@ -304,7 +314,7 @@ def main(argv=None):
                 "platform": platform.platform(),
                 "command": "python benchmarks/corpus_tuning.py " + " ".join(argv if argv is not None else sys.argv[1:]),
                 "settings": {"steps": args.steps, "eval_every": args.eval_every, "patience": args.patience,
-                             "lr": args.lr, "lr_final": 0.1, "prior_weight": args.prior_weight,
+                             "lr": args.lr, "lr_final": 0.1, "prior_weight": args.prior_weight, "reduce": args.reduce, "temperature": args.temperature,
                              "free_9d": list(FREE_9D), "free_6d": list(FREE_6D)},
                 "seconds": seconds, "markdown": md})
     json_path.parent.mkdir(parents=True, exist_ok=True)

@@ -1,6 +1,7 @@
 """Corpus tuning (acs_jax.tune.corpus, acs_jax.tune.multi): the multi-part loss is the weighted
-mean of independently computed single-part losses, its gradient matches central finite
-differences, early stopping keeps the best-validation parameters, the held-out group never
+mean of independently computed single-part losses (or, group-robust, their smooth maximum), its
+gradient matches central finite differences, early stopping keeps the best-validation parameters
+(group-robust: never a set worse on any part), the held-out group never
 enters a fold's training, the sim training seeds are not the benchmark's, and the Rasteiro
 pre-alignment undoes a known constant misalignment."""
 
@@ -125,6 +126,61 @@ def test_early_stopping_keeps_the_best_validation_parameters(two_parts):
     assert res0.stopped_early and res0.steps_done == 2 and res0.best_step == 0
     for n in FREE.filter:
         assert float(tr.params_of(res0.theta).value(n)) == pytest.approx(float(FilterParams.default().value(n)), rel=1e-6)
+
+
+def _worst_trainer(parts, **kw):
+    s = TrainSettings(chunk=CHUNK, **({"steps": 2, "eval_every": 1, "patience": 10} | kw))
+    return CorpusTrainer(FilterParams.default(jnp.float64), FREE, parts, SPEC, s, relative=True, reduce="worst",
+                         temperature=0.05)
+
+
+def test_worst_part_loss_is_the_smooth_maximum_and_its_gradient_matches(two_parts):
+    _, _, parts = two_parts
+    tr = _worst_trainer(parts)
+    rows0, starts0 = tr.evaluate(tr.theta0())
+    tr.set_scales(rows0)
+    theta = tr.theta0()
+    theta["filter"]["gyr_noise"] = theta["filter"]["gyr_noise"] + 0.3
+    _, starts = tr.evaluate(theta)
+    total, g, _, per = tr.loss_grad(theta, 1, starts)
+    # independently: τ log Σ w_p exp(r_p / τ), r_p the relative change of part p, w = 1/4, 3/4
+    r = np.asarray(per) / tr.scale
+    w = np.array([0.25, 0.75])
+    np.testing.assert_allclose(total, 0.05 * np.log(np.sum(w * np.exp(r / 0.05))), rtol=1e-9)
+    assert max(r) - 0.05 < total < max(r) + 1e-12  # within τ of the worst part (weights ≤ 1)
+    for name in ("gyr_noise", "acc_noise"):
+        h = 1e-5
+
+        def at(d):
+            th = jax.tree.map(lambda a: a, theta)
+            th["filter"] = dict(theta["filter"], **{name: theta["filter"][name] + d})
+            return tr.loss_grad(th, 1, starts)[0]
+
+        fd = (at(h) - at(-h)) / (2 * h)
+        an = float(g["filter"][name])
+        assert abs(an) > 1e-6, name
+        np.testing.assert_allclose(an, fd, rtol=2e-3, atol=1e-9, err_msg=name)
+    with pytest.raises(ValueError, match="relative"):
+        CorpusTrainer(FilterParams.default(jnp.float64), FREE, parts, SPEC, TrainSettings(chunk=CHUNK), reduce="worst")
+
+
+def test_worst_part_selection_never_keeps_a_set_worse_on_any_part(two_parts):
+    _, _, parts = two_parts
+    res = _worst_trainer(parts, steps=4, lr=0.8, eval_every=1, patience=4, lr_final=1.0).fit()
+    h0 = res.history[0]
+    assert h0["sel"] == pytest.approx(1.0, rel=1e-9)  # θ₀: every part at its own start value
+    best = next(h for h in res.history if h["step"] == res.best_step)
+    c = _worst_trainer(parts).comp  # the judged component (total RMSE here)
+    for name, part in best["parts"].items():  # the kept set is not worse on any part's validation
+        assert part["val_rmse"][c] <= h0["parts"][name]["val_rmse"][c] * (1 + 1e-9), name
+    # the selection value is the worst part's relative validation change
+    tr = _worst_trainer(parts)
+    rows0, _ = tr.evaluate(tr.theta0())
+    tr.set_scales(rows0)
+    rows, _ = tr.evaluate(res.theta)
+    rel = [r[3] / v for r, v in zip(rows, tr.val_scale)]
+    assert tr._selection(rows)[0] == pytest.approx(max(rel), rel=1e-12)
+    assert any(h["sel"] > 1.0 for h in res.history[1:]) or res.best_step > 0  # the run explored
 
 
 def test_held_out_group_never_enters_training(two_parts, x64):

@@ -104,7 +104,14 @@ class CorpusTrainer:
     from its :class:`PartData`."""
 
     def __init__(self, params, free: FreeSet, parts: Sequence[PartData], spec: LossSpec, settings: TrainSettings,
-                 relative: bool = False):
+                 relative: bool = False, reduce: str = "mean", temperature: float = 0.02):
+        if reduce not in ("mean", "worst"):
+            raise ValueError(f"reduce must be 'mean' or 'worst', got {reduce!r}")
+        if reduce == "worst" and not relative:
+            raise ValueError("reduce='worst' compares relative changes: give relative=True")
+        if not temperature > 0:
+            raise ValueError(f"temperature must be > 0, got {temperature}")
+        self.reduce, self.temperature = reduce, float(temperature)
         if not parts:
             raise ValueError("no parts to tune on")
         self.base_params, self.free, self.spec, self.s = params, free, spec, settings
@@ -141,17 +148,35 @@ class CorpusTrainer:
                                 self.s.chunk)
 
     def loss_grad(self, theta, step: int, starts: list):
-        """The corpus loss of step ``step`` (data term only, no prior), its gradient, new starts, per-part losses."""
-        total, grad, new, per = 0.0, None, [], []
-        for i, (t, wp) in enumerate(zip(self.trainers, self.weights / self.scale)):
+        """The corpus loss of step ``step`` (data term only, no prior), its gradient, new starts, per-part losses.
+
+        ``reduce="mean"``: ``Σ w_p r_p`` with ``r_p = L_p / L_p(θ₀)`` (or ``L_p`` if not relative).
+        ``reduce="worst"``: the smooth maximum ``τ log Σ w_p exp(r_p / τ)`` of the relative
+        changes (temperature ``τ``): its gradient ``Σ a_p ∇r_p`` with ``a = softmax(log w + r / τ)``
+        weighs the part that gained least (or lost most), so a step that helps one part at the
+        cost of another is not taken (group-robust tuning)."""
+        losses, grads, new = [], [], []
+        for i, t in enumerate(self.trainers):
             idx, w = t.batch(step)
             loss, g, st = self.part_loss_grad(i, theta, idx, starts[i], w)
-            per.append(float(loss))
-            total += wp * float(loss)
-            g = jax.tree.map(lambda a: wp * a, g)
-            grad = g if grad is None else jax.tree.map(jnp.add, grad, g)
+            losses.append(float(loss))
+            grads.append(g)
             new.append(st)
-        return total, grad, new, per
+        r = np.asarray(losses) / self.scale
+        if self.reduce == "worst":
+            z = np.log(self.weights) + r / self.temperature
+            a = np.exp(z - z.max())
+            a /= a.sum()
+            total = float(self.temperature * (z.max() + np.log(np.exp(z - z.max()).sum())))
+        else:
+            a = self.weights
+            total = float(np.sum(a * r))
+        coef = a / self.scale
+        grad = None
+        for c, g in zip(coef, grads):
+            g = jax.tree.map(lambda x, c=c: c * x, g)
+            grad = g if grad is None else jax.tree.map(jnp.add, grad, g)
+        return total, grad, new, losses
 
     def evaluate(self, theta):
         """Per part: exact (train RMSE (R, 3), train selection value, val RMSE or None, val
@@ -184,11 +209,15 @@ class CorpusTrainer:
         if any(has_val):
             wv = np.array([w if h else 0.0 for w, h in zip(self.weights, has_val)])
             wv = wv / wv.sum()
-            sel = float(sum(w * r[3] / v for w, r, v in zip(wv, rows, self.val_scale) if r[3] is not None))
+            rel = [r[3] / v for r, v in zip(rows, self.val_scale) if r[3] is not None]
+            sel = float(sum(w * x for w, x in zip(wv[np.asarray(has_val)], rel)))
             va = float(sum(w * r[2][:, c].mean() for w, r in zip(wv, rows) if r[2] is not None))
         else:
-            sel = float(sum(w * r[1] / v for w, r, v in zip(self.weights, rows, self.scale)))
+            rel = [r[1] / v for r, v in zip(rows, self.scale)]
+            sel = float(sum(w * x for w, x in zip(self.weights, rel)))
             va = None
+        if self.reduce == "worst":  # the part that gained least: θ₀ scores 1, a set worse on any part > 1
+            sel = float(max(rel))
         return sel, tr, va
 
     # ------------------------------------------------------------------ loop
