@@ -126,3 +126,13 @@ def test_tune_without_a_start_file_starts_from_the_mode_defaults(tmp_path):
         assert cfg.init_file is None
         assert runner.initial_params(cfg).values() == load_filter(want)[0].values()
         assert runner.filter_config(cfg) == load_filter(want)[1].replace(use_mag=use_mag)
+
+
+@needs_cc
+def test_c_filter_of_the_6d_defaults_equals_jax(rec):
+    """The exported C of the 6-axis defaults (built from the precomputed constants) is the JAX
+    filter, as the 9-axis firmware is (tolerance of the firmware equivalence tests)."""
+    c = acs_jax.estimate(rec.gyr, rec.acc, None, t=rec.t, backend="c")
+    j = acs_jax.estimate(rec.gyr, rec.acc, None, t=rec.t, backend="jax")
+    assert c.backend == "c" and j.backend == "jax" and not c.used_mag
+    assert _angle_deg(c.quat, j.quat).max() < 1e-3
