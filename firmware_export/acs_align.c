@@ -83,7 +83,7 @@ void acs_align_quat(const float f[3], const float *m, float q[4])
     q[0] = c[0]; q[1] = c[1]; q[2] = c[2]; q[3] = c[3];
 }
 
-void acs_align_step(acs_state *s, const float a[3], const float m[3])
+void acs_align_step(acs_state *s, const float g[3], const float a[3], const float m[3])
 {
     const int use_mag = s->use_mag;
     int i;
@@ -91,6 +91,7 @@ void acs_align_step(acs_state *s, const float a[3], const float m[3])
         for (i = 0; i < 3; ++i) {
             s->align_acc[i] = s->align_acc[i] + a[i];
             s->align_mag[i] = s->align_mag[i] + m[i];
+            s->align_gyr[i] = s->align_gyr[i] + g[i];
         }
         s->align_n = s->align_n + 1.0f;
     }
@@ -104,6 +105,15 @@ void acs_align_step(acs_state *s, const float a[3], const float m[3])
         acs_align_quat(am, use_mag ? mm : 0, s->q);
         if (s->t >= ACS_ALIGN_END_S) { /* done: attitude from the means, references from it */
             float me[3];
+            /* the start-up gyro bias: the static window's mean rate, one Kalman update per axis
+             * with variance gyr_noise^2 / T (alignment.align_update) */
+            float tw = s->t - ACS_ALIGN_SETTLE_S;
+            float r0 = ACS_GYR_NOISE2 / (tw > 1e-6f ? tw : 1e-6f);
+            float k0 = s->p_bias / (s->p_bias + r0);
+            for (i = 0; i < 3; ++i) {
+                s->bias[i] = s->bias[i] + k0 * (s->align_gyr[i] * n - s->bias[i]);
+            }
+            s->p_bias = (1.0f - k0) * s->p_bias;
             s->p_tilt = ACS_INIT_TILT_VAR;
             s->p_yaw = ACS_INIT_YAW_VAR;
             acs_quat_rotate(s->q, am, s->acc_earth);

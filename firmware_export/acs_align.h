@@ -6,8 +6,10 @@
  * accelerometer and magnetometer are summed from ACS_ALIGN_SETTLE_S on; every sample the
  * attitude is the TRIAD alignment of the running means (of the current sample before the
  * averaging window opens). At the end the tilt and heading variances restart, the
- * earth-frame low-pass starts at the mean specific force, and the magnetic references at
- * the mean field's norm and dip.
+ * earth-frame low-pass starts at the mean specific force, the magnetic references at
+ * the mean field's norm and dip, and the gyro bias takes the window's mean calibrated rate
+ * as one Kalman measurement (variance gyr_noise^2 / T): the window is static by the same
+ * assumption that gives roll and pitch, so a turn-on bias is known before the first motion.
  *
  * Part of acs_jax (MIT).
  */
@@ -25,9 +27,9 @@ extern "C" {
  * magnetometer (yaw from the body x axis). */
 void acs_align_quat(const float f[3], const float *m, float q[4]);
 
-/* One alignment sample: a, m the calibrated, low-passed accelerometer and magnetometer
- * (s->t already advanced). Sets s->aligned at the end of the window. */
-void acs_align_step(acs_state *s, const float a[3], const float m[3]);
+/* One alignment sample: g, a, m the calibrated, low-passed gyro, accelerometer and
+ * magnetometer (s->t already advanced). Sets s->aligned at the end of the window. */
+void acs_align_step(acs_state *s, const float g[3], const float a[3], const float m[3]);
 
 #ifdef __cplusplus
 }

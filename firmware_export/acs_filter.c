@@ -144,6 +144,7 @@ static void reset(acs_state *s, const acs_settings *settings)
         s->lp_mag[i] = 0.0f;
         s->align_acc[i] = 0.0f;
         s->align_mag[i] = 0.0f;
+        s->align_gyr[i] = 0.0f;
     }
     s->acc_earth[0] = 0.0f;
     s->acc_earth[1] = 0.0f;
@@ -246,7 +247,7 @@ void acs_update(acs_state *s, const float gyr[3], const float acc[3], const floa
         }
     } else { /* while aligning, the accelerometer and magnetometer paths run at every sample */
         acs_inputs_slow(s, a, mag, use_mag, temp, s->c_dt, first, ac, mc);
-        acs_align_step(s, ac, mc);
+        acs_align_step(s, g, ac, mc);
     }
 }
 

@@ -37,6 +37,7 @@ typedef struct {
     float align_acc[3];  /* alignment sums */
     float align_mag[3];
     float align_n;
+    float align_gyr[3];  /* alignment sum of the calibrated gyro: the start-up bias, rad/s */
     /* multi-rate: corrections when the sample clock wraps at correct_every */
     unsigned long phase;   /* samples since start, modulo correct_every */
     unsigned long n_since; /* aligned samples since the last correction (or alignment) */

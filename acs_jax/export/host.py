@@ -280,6 +280,7 @@ class StateStruct(ctypes.Structure):
         ("mag_norm_ref", ctypes.c_float), ("mag_dip_ref", ctypes.c_float), ("mag_cand_norm", ctypes.c_float),
         ("mag_cand_dip", ctypes.c_float), ("mag_new_t", ctypes.c_float), ("t", ctypes.c_float),
         ("align_acc", ctypes.c_float * 3), ("align_mag", ctypes.c_float * 3), ("align_n", ctypes.c_float),
+        ("align_gyr", ctypes.c_float * 3),
         ("phase", ctypes.c_ulong), ("n_since", ctypes.c_ulong), ("dt_since", ctypes.c_float),
         ("phi", ctypes.c_float * 3), ("acc_sum", ctypes.c_float * 3), ("acc_x", ctypes.c_float * 3),
         ("mag_sum", ctypes.c_float * 3), ("phi_sum", ctypes.c_float * 3),

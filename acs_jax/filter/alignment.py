@@ -18,7 +18,9 @@ horizontal, ``e = normalize(x̂ − u_x u)``, which is the yaw = 0 of the angles
 firmware) computes every sample during alignment; :func:`align_rpy` is the reference.
 
 The paper discards a settling period (140 samples at 50 Hz) and averages the next 10
-samples; :func:`coarse_alignment` takes both durations in seconds.
+samples; :func:`coarse_alignment` takes both durations in seconds. The filter step's
+alignment (:func:`align_update`) also takes the window's mean gyro rate as a measurement of
+the gyro bias: the window is static by the same assumption that gives roll and pitch.
 """
 
 from __future__ import annotations
@@ -124,11 +126,19 @@ def align_update(p, state, prop, meas, t_new, phase, use_mag: bool):
     of the running means (of the current sample before averaging begins). When the time
     is up the state is set from the means: ``q`` by :func:`align_quat`, the earth-frame
     specific force and the magnetic references seen through it, the variances to their
-    initial values. Returns the new :class:`~acs_jax.filter.state.State`.
+    initial values, and the gyro bias from the mean rate ``ω̄`` of the same static window
+    (one scalar Kalman update per axis, the prior ``b, p_b`` = 0, ``init_bias_std²``)::
+
+        r₀ = σ_g² / T,   K = p_b / (p_b + r₀),   b ← b + K (ω̄ − b),   p_b ← (1 − K) p_b
+
+    (``σ_g`` = ``gyr_noise``, ``T`` the time since ``align_settle_s``): a MEMS gyro's turn-on
+    bias of several °/s is then known before the first motion, where the rest-phase update
+    would never see it (its rest test is on ``‖ω − b‖``). Returns the new
+    :class:`~acs_jax.filter.state.State`.
     """
     w_avg = (t_new >= p.align_settle_s).astype(t_new.dtype)
     sums = AlignSums(acc=state.align.acc + w_avg * meas.acc, mag=state.align.mag + w_avg * meas.mag,
-                     n=state.align.n + w_avg)
+                     n=state.align.n + w_avg, gyr=state.align.gyr + w_avg * prop.gyr)
     done_now = (t_new >= p.align_settle_s + p.align_avg_s) & (sums.n > 0)
     have = sums.n > 0
     inv_n = 1.0 / jnp.maximum(sums.n, 1.0)
@@ -147,8 +157,15 @@ def align_update(p, state, prop, meas, t_new, phase, use_mag: bool):
     # alignment done: attitude from the averages, references seen through it
     n_ref, s_ref = _mag_refs(q_align, m_mean)
     zero = jnp.zeros_like(t_new)
+    # start-up gyro bias: the window is static (as the accelerometer's alignment assumes), so its
+    # mean rate is one Kalman measurement of the bias with variance σ_g² / T (T the window's time)
+    g_mean = sums.gyr * inv_n
+    r0 = p.gyr_noise**2 / jnp.maximum(t_new - p.align_settle_s, 1e-6)
+    k0 = state.att.p_bias / (state.att.p_bias + r0)
+    bias0 = state.att.bias + k0 * (g_mean - state.att.bias)
+    p_bias0 = (1.0 - k0) * state.att.p_bias
     just = State(att=Attitude(q=q_align, p_tilt=p.init_tilt_std**2, p_yaw=p.init_yaw_std**2,
-                              bias=state.att.bias, p_bias=state.att.p_bias),
+                              bias=bias0, p_bias=p_bias0),
                  lp=LowPass(gyr=prop.lp_gyr, acc=meas.lp_acc, mag=meas.lp_mag, acc_earth=quat_rotate(q_align, a_mean),
                             acc_earth_rate=jnp.zeros_like(a_mean)),
                  mag_ref=MagRefs(norm=n_ref, dip=s_ref, cand_norm=n_ref, cand_dip=s_ref, new_t=zero), since=zeros_interval(zero), gates=Gates(acc=zero, mag=zero),

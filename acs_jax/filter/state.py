@@ -84,6 +84,7 @@ class AlignSums(eqx.Module):
     acc: Float[Array, "3"]  # Σ of corrected accelerometer samples in the averaging window
     mag: Float[Array, "3"]
     n: Float[Array, ""]
+    gyr: Float[Array, "3"]  # Σ of corrected gyro samples (rad/s) in the window: the start-up bias
 
 
 class State(eqx.Module):
@@ -134,7 +135,7 @@ def init(params: FilterParams, q0: Float[Array, "4"] | None = None) -> State:
         mag_ref=MagRefs(norm=z, dip=z, cand_norm=z, cand_dip=z, new_t=z),
         since=zeros_interval(z),
         gates=Gates(acc=z, mag=z),
-        align=AlignSums(acc=z3, mag=z3, n=z),
+        align=AlignSums(acc=z3, mag=z3, n=z, gyr=z3),
         t=z,
         phase=z,
         aligned=jnp.asarray(q0 is not None),
@@ -149,7 +150,7 @@ _FLAT = {
     "acc_earth": ("lp", "acc_earth"), "acc_earth_rate": ("lp", "acc_earth_rate"),
     "mag_norm_ref": ("mag_ref", "norm"), "mag_dip_ref": ("mag_ref", "dip"), "mag_cand_norm": ("mag_ref", "cand_norm"),
     "mag_cand_dip": ("mag_ref", "cand_dip"), "mag_new_t": ("mag_ref", "new_t"), "t": ("t",),
-    "align_acc": ("align", "acc"), "align_mag": ("align", "mag"), "align_n": ("align", "n"),
+    "align_acc": ("align", "acc"), "align_mag": ("align", "mag"), "align_n": ("align", "n"), "align_gyr": ("align", "gyr"),
     "n_since": ("since", "n"), "dt_since": ("since", "dt"), "phi": ("since", "phi"), "acc_sum": ("since", "acc_sum"),
     "acc_x": ("since", "acc_x"), "mag_sum": ("since", "mag_sum"), "phi_sum": ("since", "phi_sum"), "rest_acc": ("since", "rest_acc"), "acc_clip": ("since", "acc_clip"),
     "gyr_clip": ("since", "gyr_clip"), "mag_clip": ("since", "mag_clip"), "acc_gate": ("gates", "acc"),
