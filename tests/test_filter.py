@@ -86,11 +86,45 @@ def test_noisy_static_converges_and_learns_bias():
                       acc=rec.acc + 0.02 * rng.normal(size=rec.acc.shape),
                       mag=rec.mag + 0.3 * rng.normal(size=rec.mag.shape))
     out = run(P, CFG, to_inputs(rec))
-    # a 1.4 °/s bias: the rest detector learns it within seconds; the attitude error then decays
+    # a 1.4 °/s bias: the rest detector learns it within seconds; the attitude error stays small
     np.testing.assert_allclose(np.asarray(out.bias[-1]), bias, atol=1.5e-3)
     late = max_err_deg(out.q, rec.quat_ref, start=2500)
     assert late < 1.2
-    assert late < 0.7 * max_err_deg(out.q[:600], rec.quat_ref[:600])
+    # the first estimate comes from the static alignment window (samples 0 … k, t ≥ align_settle_s):
+    # one Kalman update of the prior (0, init_bias_std²) with the window's mean rate, variance σ_g²/T
+    b = np.asarray(out.bias, np.float64)
+    k = int(np.argmax(np.any(b != 0.0, axis=1)))
+    t = rec.t - rec.t[0]
+    assert 0.18 <= t[k] <= 0.22 and not np.any(b[:k])  # align_avg_s = 0.2 s at 100 Hz
+    win = t[: k + 1] >= float(P.value("align_settle_s"))
+    T = t[k] - float(P.value("align_settle_s"))
+    p0, r0 = float(P.value("init_bias_std")) ** 2, float(P.value("gyr_noise")) ** 2 / T
+    want = p0 / (p0 + r0) * rec.gyr[: k + 1][win].mean(axis=0)
+    np.testing.assert_allclose(b[k], want, rtol=1e-4, atol=1e-7)
+    assert np.all(np.abs(b[k] - bias) < np.abs(bias))  # closer to the truth than the prior 0
+
+
+def test_turn_on_gyro_bias_is_learned_in_the_alignment_window():
+    """A real excerpt (BROAD trial 2, static start) with a 6 °/s turn-on bias added: the start-up
+    window removes most of it at once. With ``init_bias_std`` set to such a unit's bias spread,
+    the attitude is as good as without the bias."""
+    from acs_jax.io import load_recording
+    from conftest import FIXTURES
+
+    rec = load_recording(FIXTURES / "broad_02_excerpt.csv")
+    d = np.array([0.6, -0.7, 0.4]) / np.linalg.norm([0.6, -0.7, 0.4])
+    biased = rec.replace(gyr=rec.gyr + np.deg2rad(6.0) * d)
+
+    def incl_rms(r, p):
+        q = run(p, CFG6, to_inputs(r)).q
+        _, _, inc = error_angles(q, jnp.asarray(r.quat_ref, jnp.float32))
+        inc = np.asarray(inc, np.float64)
+        return float(np.rad2deg(np.sqrt(np.nanmean(inc**2))))
+
+    clean = incl_rms(rec, P)
+    assert incl_rms(biased, P) < clean + 3.5  # before the start-up estimate: 13° on this excerpt
+    wide = P.replace(init_bias_std=0.05)
+    assert incl_rms(biased, wide) < incl_rms(rec, wide) + 0.2
 
 
 def test_external_acceleration_raises_R():

@@ -56,7 +56,7 @@ FILTER_SPECS = (
     # --- initial uncertainty ------------------------------------------------------------
     Spec("init_tilt_std", "rad", 0.05, "tilt standard deviation right after coarse alignment"),
     Spec("init_yaw_std", "rad", 0.2, "heading standard deviation right after coarse alignment"),
-    Spec("init_bias_std", "rad/s", 0.01, "gyro bias standard deviation at start-up"),
+    Spec("init_bias_std", "rad/s", 0.01, "gyro bias standard deviation at start-up, the prior of the bias estimate from the static alignment window: raise it to the unit's turn-on bias spread (uncalibrated MEMS: 0.02-0.1 rad/s) so that window's mean is taken in full"),
 )
 
 
