@@ -36,11 +36,12 @@ def rec():
     return load_recording(FIX)
 
 
-def test_the_6d_file_is_the_9d_defaults_with_butterworth_damping():
+def test_the_6d_file_is_the_9d_defaults_with_butterworth_damping_and_a_wider_bias_prior():
     p9, c9 = load_filter(D9)
     p6, c6 = load_filter(D6)
     v9, v6 = p9.values(), p6.values()
-    assert {k for k in v9 if v9[k] != v6[k]} == {"acc_lp_earth_damping"}
+    assert {k for k in v9 if v9[k] != v6[k]} == {"acc_lp_earth_damping", "init_bias_std"}
+    assert v6["init_bias_std"] == pytest.approx(0.05) and v9["init_bias_std"] == pytest.approx(0.01)
     # the maximally flat 2nd-order low-pass: damping 1/sqrt(2), so |H| <= 1 at every frequency
     zeta = v6["acc_lp_earth_damping"]
     assert abs(zeta - 1.0 / np.sqrt(2.0)) < 1e-3
