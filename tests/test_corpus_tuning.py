@@ -89,15 +89,9 @@ def test_loss_is_the_weighted_mean_of_independent_part_losses(two_parts):
     np.testing.assert_allclose(rel, (1.0 * ind[0] / tr.scale[0] + 3.0 * ind[1] / tr.scale[1]) / 4.0, rtol=1e-9)
 
 
-def test_gradient_matches_central_differences(two_parts):
-    _, _, parts = two_parts
-    tr = _trainer(parts)
-    theta = tr.theta0()
-    _, starts = tr.evaluate(theta)
-    _, g, _, _ = tr.loss_grad(theta, 1, starts)
-    for name in ("gyr_noise", "acc_noise"):
-        h = 1e-5
-
+def _check_central_differences(tr, theta, starts, g, names=("gyr_noise", "acc_noise"), h=1e-5):
+    """The analytic gradient ``g`` of ``tr.loss_grad`` at ``theta`` against central differences."""
+    for name in names:
         def at(d):
             th = jax.tree.map(lambda a: a, theta)
             th["filter"] = dict(theta["filter"], **{name: theta["filter"][name] + d})
@@ -107,6 +101,15 @@ def test_gradient_matches_central_differences(two_parts):
         an = float(g["filter"][name])
         assert abs(an) > 1e-6, name
         np.testing.assert_allclose(an, fd, rtol=2e-3, atol=1e-9, err_msg=name)
+
+
+def test_gradient_matches_central_differences(two_parts):
+    _, _, parts = two_parts
+    tr = _trainer(parts)
+    theta = tr.theta0()
+    _, starts = tr.evaluate(theta)
+    _, g, _, _ = tr.loss_grad(theta, 1, starts)
+    _check_central_differences(tr, theta, starts, g)
 
 
 def test_early_stopping_keeps_the_best_validation_parameters(two_parts):
@@ -148,18 +151,7 @@ def test_worst_part_loss_is_the_smooth_maximum_and_its_gradient_matches(two_part
     w = np.array([0.25, 0.75])
     np.testing.assert_allclose(total, 0.05 * np.log(np.sum(w * np.exp(r / 0.05))), rtol=1e-9)
     assert max(r) - 0.05 < total < max(r) + 1e-12  # within τ of the worst part (weights ≤ 1)
-    for name in ("gyr_noise", "acc_noise"):
-        h = 1e-5
-
-        def at(d):
-            th = jax.tree.map(lambda a: a, theta)
-            th["filter"] = dict(theta["filter"], **{name: theta["filter"][name] + d})
-            return tr.loss_grad(th, 1, starts)[0]
-
-        fd = (at(h) - at(-h)) / (2 * h)
-        an = float(g["filter"][name])
-        assert abs(an) > 1e-6, name
-        np.testing.assert_allclose(an, fd, rtol=2e-3, atol=1e-9, err_msg=name)
+    _check_central_differences(tr, theta, starts, g)
     with pytest.raises(ValueError, match="relative"):
         CorpusTrainer(FilterParams.default(jnp.float64), FREE, parts, SPEC, TrainSettings(chunk=CHUNK), reduce="worst")
 

@@ -10,7 +10,6 @@ import shutil
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
 
 import acs_jax
 from acs_jax.cli.main import main as cli_main
@@ -19,16 +18,11 @@ from acs_jax.filter import FilterConfig, FilterParams
 from acs_jax.filter.files import load_filter, load_filter_config
 from acs_jax.io import load_recording
 from conftest import FIXTURES
+from firmware_helpers import angle_deg as _angle_deg
 
 D9, D6 = CONFIG_DIR / "default.toml", CONFIG_DIR / "default_6d.toml"
 FIX = FIXTURES / "broad_02_excerpt.csv"  # 2000 samples of BROAD trial 2 (286 Hz, 7 s)
 needs_cc = pytest.mark.skipif(shutil.which("gcc") is None, reason="no C compiler")
-
-
-def _angle_deg(qa, qb):
-    ra = Rotation.from_quat(np.asarray(qa, np.float64)[:, [1, 2, 3, 0]])
-    rb = Rotation.from_quat(np.asarray(qb, np.float64)[:, [1, 2, 3, 0]])
-    return np.rad2deg((ra * rb.inv()).magnitude())
 
 
 @pytest.fixture(scope="module")
