@@ -80,5 +80,7 @@ def test_filter_told_the_range_recovers_on_real_data(data_dir):
     q0 = np.asarray(run(p, FilterConfig(), to_inputs(rec), reducer=Quaternions(), chunk=16384))
     q1 = np.asarray(run(p, FilterConfig(gyr_range=1e3, acc_range=1e3, mag_range=1e4), to_inputs(rec),
                         reducer=Quaternions(), chunk=16384))
-    # (equal to float32 rounding: the ranged step is a different XLA graph, fused differently)
-    np.testing.assert_allclose(q0, q1, rtol=0, atol=2e-7)
+    # (equal to float32 rounding: the ranged step is a different XLA graph, fused differently, and
+    # its rounding differences accumulate over the 53 k samples: 3.9e-7 measured, i.e. 4e-5 deg;
+    # a range that acted would move the attitude by orders of magnitude more)
+    np.testing.assert_allclose(q0, q1, rtol=0, atol=1e-6)
