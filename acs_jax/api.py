@@ -373,7 +373,6 @@ def _build_child(argv) -> int:
 def _c_filter(src: FilterSource, use_mag: bool, dt_med: float | None = None):
     """``(runner with .run(g, a, m, temp, dt) -> (q, rpy), effective use_mag)``: the indexed
     library if there is one; else built in a helper process (files and defaults) or here."""
-    src = src.for_mode(use_mag)
     key = src.c_key(use_mag, dt_med)
     entry = _index_entry(key)
     if entry is None and key is not None and _files_only(src) and have_compiler():

@@ -39,7 +39,8 @@ DEFAULT_FILES = {True: "default.toml", False: "default_6d.toml"}
 def default_params_file(use_mag: bool = True) -> Path:
     """The shipped default parameter file of a mode: ``configs/default.toml`` (9-axis, the
     values of ``FilterParams.default()``) or ``configs/default_6d.toml`` (6-axis: the same
-    file with the Butterworth damping of the earth-frame low-pass and ``use_mag = false``)."""
+    values with the Butterworth damping of the earth-frame low-pass, a wider start-up bias
+    prior and ``use_mag = false``; its header says why)."""
     return CONFIG_DIR / DEFAULT_FILES[bool(use_mag)]
 
 

@@ -158,7 +158,6 @@ def figures(fn, trials, align, use_mag) -> dict:
 # ============================================================================ fits
 def fit(groups, held: str | None, use_mag: bool, args, parts_cache: dict):
     from acs_jax.filter.config import FilterConfig
-    from acs_jax.filter.params import FilterParams
     from acs_jax.tune.free import FreeSet
     from acs_jax.tune.losses import LossSpec
     from acs_jax.tune.multi import CorpusTrainer, part_data
@@ -253,7 +252,6 @@ def main(argv=None):
     jax.config.update("jax_compilation_cache_dir", str(Path(tempfile.gettempdir()) / "acs_jax_corpus_cache"))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 2.0)
     from acs_jax.filter.config import FilterConfig
-    from acs_jax.filter.params import FilterParams
     from benchmarks.generalisation import vqf_online
 
     groups = build_corpus(args.quick)

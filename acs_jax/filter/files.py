@@ -39,6 +39,12 @@ def _param_tables(path) -> dict:
     return d
 
 
+def _mode_default(path, use_mag: bool):
+    """``path``, or without one the 6-axis defaults' file when ``use_mag`` is False (None stays
+    None for 9 axes: :meth:`FilterParams.default`, which ``configs/default.toml`` equals)."""
+    return default_params_file(False) if path is None and not use_mag else path
+
+
 def load_filter(path: str | Path | None = None, dtype=None, *, use_mag: bool = True):
     """``(FilterParams, FilterConfig)`` from a parameter file's ``[filter]`` and ``[config]``
     tables (a missing ``[config]`` gives the default config). Fields missing from ``[filter]``
@@ -52,8 +58,7 @@ def load_filter(path: str | Path | None = None, dtype=None, *, use_mag: bool = T
     from acs_jax.filter.config import FilterConfig
     from acs_jax.filter.params import FilterParams
 
-    if path is None and not use_mag:
-        path = default_params_file(False)
+    path = _mode_default(path, use_mag)
     if path is None:  # the shipped defaults (configs/default.toml): the schedule set in Hz
         return FilterParams.default(jnp.float32 if dtype is None else dtype), FilterConfig.shipped()
     d = _param_tables(path)
@@ -72,8 +77,7 @@ def load_filter_config(path: str | Path | None = None, *, use_mag: bool = True):
     """:class:`FilterConfig` of :func:`load_filter`."""
     from acs_jax.filter.config import FilterConfig
 
-    if path is None and not use_mag:
-        path = default_params_file(False)
+    path = _mode_default(path, use_mag)
     if path is None:
         return FilterConfig.shipped()
     d = _param_tables(path)

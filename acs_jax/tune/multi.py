@@ -165,9 +165,9 @@ class CorpusTrainer:
         r = np.asarray(losses) / self.scale
         if self.reduce == "worst":
             z = np.log(self.weights) + r / self.temperature
-            a = np.exp(z - z.max())
-            a /= a.sum()
-            total = float(self.temperature * (z.max() + np.log(np.exp(z - z.max()).sum())))
+            e = np.exp(z - z.max())
+            a = e / e.sum()
+            total = float(self.temperature * (z.max() + np.log(e.sum())))
         else:
             a = self.weights
             total = float(np.sum(a * r))
