@@ -1,5 +1,6 @@
-"""Shared helpers of the batch benchmarks: synthetic device chunks, timing, memory, the
-BROAD trials, the bandwidth measurement, bytes per sample."""
+"""Shared helpers of the benchmarks: synthetic device chunks, timing, memory, the BROAD
+trials, the bandwidth measurement, bytes per sample, and the commit-and-JSON tail every
+accuracy benchmark ends with."""
 
 from __future__ import annotations
 
@@ -116,6 +117,35 @@ def machine() -> str:
     except OSError:
         pass
     return f"{cpu}, {os.cpu_count()} logical CPUs"
+
+
+def revision(watch: tuple[str, ...] = ("acs_jax/filter", "configs")) -> str:
+    """Short commit of the checkout, with a note when the working tree differs from it under
+    ``watch`` (the filter code and defaults a run imports: its figures are then not the
+    commit's); ``"unknown"`` outside a git checkout."""
+    import subprocess
+
+    try:
+        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True, text=True,
+                             check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", *watch], cwd=REPO, capture_output=True,
+                               text=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    n = len(dirty.splitlines())
+    return rev + (f" ({n} file(s) under {', '.join(watch)} modified in the working tree)" if n else "")
+
+
+def write_json(path, obj) -> None:
+    """Write ``obj`` as indented JSON to ``path`` atomically (a reader never sees half a
+    file; the parent folder is created; numpy scalars are written as floats)."""
+    import json
+
+    from acs_jax.atomic import atomic_write
+
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    with atomic_write(path) as f:
+        json.dump(obj, f, indent=1, default=float)
 
 
 def print_table(rows: list[dict], cols: list[str]) -> None:

@@ -31,10 +31,8 @@ Writes ``benchmarks/results/corpus_tuning.json``, the LOGO-tuned files
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import re
-import subprocess
 import sys
 import tempfile
 import time
@@ -45,6 +43,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+
+from benchmarks._common import revision, write_json  # noqa: E402
 
 CHUNK = 4096  # samples per compiled chunk when running our filter for evaluation
 FREE_9D = ("gyr_noise", "acc_noise", "acc_lp_earth_hz", "acc_lp_earth_damping", "acc_gate_threshold", "acc_gate_gain",
@@ -245,7 +245,7 @@ def main(argv=None):
                                                   ROOT / "benchmarks" / "results" / "corpus_tuning.json")
     t_start = time.perf_counter()
     global REV
-    REV = _revision()  # at the start: the filter code this run imports
+    REV = revision()  # at the start: the filter code this run imports
     import jax
 
     # compiled steps are kept between runs (the per-part gradients take ~1 min each to compile on 2 cores)
@@ -315,24 +315,12 @@ def main(argv=None):
                              "lr": args.lr, "lr_final": 0.1, "prior_weight": args.prior_weight, "reduce": args.reduce, "temperature": args.temperature,
                              "free_9d": list(FREE_9D), "free_6d": list(FREE_6D)},
                 "seconds": seconds, "markdown": md})
-    json_path.parent.mkdir(parents=True, exist_ok=True)
-    from acs_jax.atomic import atomic_write
-
-    with atomic_write(json_path) as f:
-        json.dump(out, f, indent=1, default=float)
+    write_json(json_path, out)
     log(f"total {seconds:.0f} s; wrote {json_path}")
     return out
 
 
 REV = "unknown"
-
-
-def _revision() -> str:
-    """Commit, and whether the working tree's filter code or defaults differ from it (other work in progress)."""
-    rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
-    dirty = subprocess.run(["git", "diff", "--stat", "HEAD", "--", "acs_jax/filter", "configs/default.toml"], cwd=ROOT,
-                           capture_output=True, text=True).stdout.strip()
-    return rev + (f" (working tree differs in the filter: {dirty.splitlines()[-1].strip()})" if dirty else "")
 
 
 def _judged(fig, use_mag):

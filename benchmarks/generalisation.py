@@ -403,15 +403,9 @@ def main(argv=None):
         mach = machine()
     except Exception:
         mach = platform.processor()
-    try:
-        import subprocess
+    from benchmarks._common import revision, write_json
 
-        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--", "acs_jax/filter", "configs"], cwd=ROOT,
-                               capture_output=True, text=True).stdout.strip()
-        rev += " (filter/configs modified in the working tree)" if dirty else ""
-    except OSError:
-        rev = "unknown"
+    rev = revision()
     out = {
         "benchmark": "generalisation", "commit": rev,
         "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
@@ -422,11 +416,7 @@ def main(argv=None):
         "groups": {g: names for g, names in groups.items()},
         "summary": summary, "per_trial": per_trial, "markdown": md,
     }
-    Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-    from acs_jax.atomic import atomic_write
-
-    with atomic_write(args.json) as f:
-        json.dump(out, f, indent=1, default=float)
+    write_json(args.json, out)
     print(f"wrote {args.json}")
     return 0
 

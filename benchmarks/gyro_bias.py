@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import platform
 import sys
 import time
@@ -90,21 +89,13 @@ def main(argv=None):
     md = "\n".join(lines)
     print("\n" + md)
     seconds = time.perf_counter() - t0
-    try:
-        import subprocess
+    from benchmarks._common import revision, write_json
 
-        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
-    except OSError:
-        rev = "unknown"
-    out = {"benchmark": "gyro_bias", "commit": rev, "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+    out = {"benchmark": "gyro_bias", "commit": revision(), "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
            "platform": platform.platform(), "direction": DIRECTION.tolist(), "biases_deg_s": biases,
            "command": "python benchmarks/gyro_bias.py " + " ".join(argv if argv is not None else sys.argv[1:]),
            "seconds": seconds, "summary": summary, "per_trial": per_trial, "markdown": md}
-    from acs_jax.atomic import atomic_write
-
-    Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-    with atomic_write(args.json) as f:
-        json.dump(out, f, indent=1, default=float)
+    write_json(args.json, out)
     print(f"total {seconds:.0f} s; wrote {args.json}")
     return 0
 
