@@ -44,7 +44,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from benchmarks._common import revision, write_json  # noqa: E402
+from benchmarks._common import machine, revision, write_json  # noqa: E402
 
 CHUNK = 4096  # samples per compiled chunk when running our filter for evaluation
 FREE_9D = ("gyr_noise", "acc_noise", "acc_lp_earth_hz", "acc_lp_earth_damping", "acc_gate_threshold", "acc_gate_gain",
@@ -301,12 +301,7 @@ def main(argv=None):
     md = table(out)
     log("\n" + md)
     seconds = time.perf_counter() - t_start
-    try:
-        from benchmarks._common import machine
-
-        mach = machine()
-    except Exception:
-        mach = platform.processor()
+    mach = machine()
     rev = REV
     out.update({"commit": rev, "date": datetime.now(timezone.utc).isoformat(timespec="seconds"), "machine": mach,
                 "platform": platform.platform(),

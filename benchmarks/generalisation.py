@@ -59,6 +59,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from benchmarks._common import machine, revision, write_json  # noqa: E402
+
 METHODS = ("ours default", "ours tuned_broad", "VQF online", "VQF offline", "Fusion", "Madgwick b0.12")
 CHUNK = 4096  # samples per compiled chunk of our filter (one compile per filter config)
 Q_Z90 = np.array([np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)])
@@ -397,19 +399,10 @@ def main(argv=None):
     md = tables(summary, markdown=True)
     seconds = time.perf_counter() - t_start
     print(f"total {seconds:.0f} s")
-    try:
-        from benchmarks._common import machine
-
-        mach = machine()
-    except Exception:
-        mach = platform.processor()
-    from benchmarks._common import revision, write_json
-
-    rev = revision()
     out = {
-        "benchmark": "generalisation", "commit": rev,
+        "benchmark": "generalisation", "commit": revision(),
         "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        "machine": mach, "platform": platform.platform(),
+        "machine": machine(), "platform": platform.platform(),
         "command": "python benchmarks/generalisation.py " + " ".join(argv if argv is not None else sys.argv[1:]),
         "methods": {k: (v.files if isinstance(v, Ours) else k) for k, v in methods.items()},
         "seconds": seconds, "timings_s": timings,

@@ -32,6 +32,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from benchmarks._common import revision, write_json  # noqa: E402
+
 DIRECTION = np.array([0.6, -0.7, 0.4]) / np.linalg.norm([0.6, -0.7, 0.4])  # unit vector, body frame
 
 
@@ -89,8 +91,6 @@ def main(argv=None):
     md = "\n".join(lines)
     print("\n" + md)
     seconds = time.perf_counter() - t0
-    from benchmarks._common import revision, write_json
-
     out = {"benchmark": "gyro_bias", "commit": revision(), "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
            "platform": platform.platform(), "direction": DIRECTION.tolist(), "biases_deg_s": biases,
            "command": "python benchmarks/gyro_bias.py " + " ".join(argv if argv is not None else sys.argv[1:]),

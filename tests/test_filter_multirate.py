@@ -155,18 +155,19 @@ def test_correcting_every_12th_sample_costs_no_accuracy_on_broad():
     from acs_jax.filter.inputs import stack_inputs
     from acs_jax.filter.scan import Quaternions
     from acs_jax.io.broad import load_broad
-    from acs_jax.metrics_align import broad_rmse_np as broad_rmse  # NumPy: no compile per trial length
+    from acs_jax.metrics_align import broad_rmse_np  # NumPy: no compile per trial length
 
     files = sorted((data_root() / "broad").glob("*.hdf5")) + sorted((data_root() / "broad").glob("*.mat"))
     if len(files) < 21:
         pytest.skip(f"{len(files)} of the 21 BROAD trials under {data_root() / 'broad'}")
     recs = [load_broad(path) for path in files]
     x = stack_inputs(recs)  # one padded batch (the padding is invalid samples after each trial's end)
-    res = {}
-    for ce in (1, 12):
+    res = {1: [], 12: []}
+    for ce in res:
         q = np.asarray(run_batch(P, FilterConfig(correct_every=ce), x, reducer=Quaternions()))
-        res[ce] = [[(r := broad_rmse(q[i, :rec.n], rec.quat_ref, rec.eval_mask))["total"], r["inclination"]]
-                   for i, rec in enumerate(recs)]
+        for i, rec in enumerate(recs):
+            r = broad_rmse_np(q[i, :rec.n], rec.quat_ref, rec.eval_mask)
+            res[ce].append([r["total"], r["inclination"]])
     a, b = np.asarray(res[1]), np.asarray(res[12])
     assert np.abs(b.mean(0) - a.mean(0)).max() < 0.03, (a.mean(0), b.mean(0))
     assert np.abs(b - a).max() < 0.25, np.abs(b - a).max(0)
