@@ -83,6 +83,15 @@ static inline float acs_smooth_step(float z)
     return 0.5f + (0.5f * z) / (1.0f + fabsf(z));
 }
 
+/* e(z; z0) = max(s(z) - s(z0), 0) / (1 - s(z0)): core.excess_step, the magnetic gates
+ * (0 for a field at its reference) */
+static inline float acs_excess_step(float z, float z0)
+{
+    const float f = acs_smooth_step(z0);
+    const float e = acs_smooth_step(z) - f;
+    return (e > 0.0f ? e : 0.0f) * (1.0f / (1.0f - f)); /* a literal when z0 is constant */
+}
+
 /* h(z) = u^2 (3 - 2u), u = clip((z + 1)/2, 0, 1): core.hermite_step, the rest detector */
 static inline float acs_hermite_step(float z)
 {

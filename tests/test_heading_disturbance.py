@@ -107,7 +107,7 @@ def test_interval_mean_of_the_magnetometer_is_seen_at_the_correction_sample():
 
 
 @needs_data("broad/35_disturbed_attached_magnet_4cm.hdf5")
-@pytest.mark.xfail(strict=False, reason="issue 15 open: BROAD 35 heading 2.4x VQF online: the soft gates weight a "
+@pytest.mark.xfail(strict=False, reason="issue 15 open: BROAD 35 heading 2.5x VQF online: the soft gates weight a "
                                         "body-fixed magnet's field by orientation, so the partly trusted compass pulls by a "
                                         "biased mean; full rejection drifts more (gyro alone: 7 deg in 58 s), no gating is better")
 def test_broad_35_attached_magnet_heading_within_twice_vqf():

@@ -19,7 +19,7 @@ from acs_jax.filter.inputs import Inputs
 
 __all__ = [
     "TWO_PI", "REST_SHARPNESS", "GYR_MAX", "ACC_MAX", "MAG_MAX", "TEMP_MIN", "TEMP_MAX", "DT_MAX", "saturate",
-    "clip_flags", "CLIP_FRACTION", "smooth_step", "hermite_step", "alpha", "Coeffs", "CorrCoeffs", "coefficients", "correction_coefficients",
+    "clip_flags", "CLIP_FRACTION", "smooth_step", "excess_step", "hermite_step", "alpha", "Coeffs", "CorrCoeffs", "coefficients", "correction_coefficients",
     "earth_lp_constants",
 ]
 
@@ -80,6 +80,22 @@ def smooth_step(z):
     an FPU-less microcontroller.
     """
     return 0.5 + 0.5 * z / (1.0 + jnp.abs(z))
+
+
+def excess_step(z, z0):
+    """``e(z; z₀) = max(s(z) − s(z₀), 0) / (1 − s(z₀))``: the smooth step :func:`smooth_step`
+    with its value at ``z₀`` taken off and rescaled, so 0 at ``z₀`` and 1 as ``z → ∞``.
+
+    The magnetic gates are ``s(k (r − r₀))`` of a deviation ``r ≥ 0``: at ``r = 0`` the plain
+    step's heavy tail still gives ``s(−k r₀)`` (0.07–0.10 each for the shipped sharpness and
+    thresholds, ≈ 0.26 for the three summed), which multiplied R of an undisturbed compass
+    by 1 + G_m·0.26 ≈ 3.6. With ``z₀ = −k r₀`` the gate is 0 for a field exactly at its
+    reference and R is ``mag_noise²/Δ`` as documented; near and above the threshold the
+    shape is the plain step's (to within the factor ``1/(1 − s(z₀))`` ≤ 1.1).
+    """
+    f = smooth_step(z0)
+    # times the reciprocal: for a constant z₀ the C folds it into one literal (no division)
+    return jnp.maximum(smooth_step(z) - f, 0.0) * (1.0 / (1.0 - f))
 
 
 def hermite_step(z):

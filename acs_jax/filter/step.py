@@ -73,7 +73,11 @@ error is the rotation about up that turns the horizontal field onto north (+y),
 ``δψ = m_e,x / ‖(m_e,x, m_e,y)‖``. Magnetic disturbance is detected from the norm and the
 dip: ``r_n = |‖m‖/n_ref − 1|``, ``r_d = |sin dip − s_ref|`` with ``sin dip = −m_e,z/‖m‖``::
 
-    R_ψ = σ_m²/Δ · (1 + G_m · (s(k_n (r_n − n_0)) + s(k_d (r_d − d_0))))
+    R_ψ = σ_m²/Δ · (1 + G_m · (e(k_n (r_n − n_0); −k_n n_0) + e(k_d (r_d − d_0); −k_d d_0) + g_i))
+
+with ``e(z; z₀) = (s(z) − s(z₀)) / (1 − s(z₀))`` (:func:`~acs_jax.filter.ops.excess_step`: 0 for a
+field at its reference, so an undisturbed compass has ``R_ψ = σ_m²/Δ``) and ``g_i`` the same
+step of the heading innovation beyond ``mag_innov_threshold`` + 3σ,
 
 and the references ``n_ref``, ``s_ref`` follow undisturbed readings with time constant
 ``mag_ref_tau``.
