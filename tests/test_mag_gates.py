@@ -5,7 +5,7 @@ step ``s(z) = ½ + ½ z/(1 + |z|)`` has heavy tails: at ``r = 0`` each still gav
 their sum (≈ 0.26) multiplied R of an undisturbed compass by ≈ 3.6 with the shipped
 ``mag_gate_gain`` 10. :func:`acs_jax.filter.ops.excess_step` takes that value off. Checked
 here against the closed form, and through the whole filter: a clean static field gives a
-gate of exactly 0, and a field whose norm steps up by 20 % (dip and direction unchanged)
+gate of 0 (below 1e-5), and a field whose norm steps up by 20 % (dip and direction unchanged)
 gives the norm gate's closed-form value.
 """
 
