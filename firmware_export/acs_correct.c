@@ -102,13 +102,13 @@ static float tilt_update(acs_state *s, const float r[9], const float a[3], float
 static float field_gate_n(float m_norm, float n_ref)
 {
     const float r_n = fabsf(m_norm / (n_ref > 1e-6f ? n_ref : 1e-6f) - 1.0f);
-    return acs_excess_step(ACS_MAG_NORM_SHARPNESS * (r_n - ACS_MAG_NORM_THRESHOLD), -(ACS_MAG_NORM_SHARPNESS * ACS_MAG_NORM_THRESHOLD));
+    return acs_deviation_gate(r_n, ACS_MAG_NORM_SHARPNESS, ACS_MAG_NORM_THRESHOLD);
 }
 
 static float field_gate_d(float sdip, float s_ref)
 {
     const float r_d = fabsf(sdip - s_ref);
-    return acs_excess_step(ACS_MAG_DIP_SHARPNESS * (r_d - ACS_MAG_DIP_THRESHOLD), -(ACS_MAG_DIP_SHARPNESS * ACS_MAG_DIP_THRESHOLD));
+    return acs_deviation_gate(r_d, ACS_MAG_DIP_SHARPNESS, ACS_MAG_DIP_THRESHOLD);
 }
 
 static float clip01(float x)
@@ -122,7 +122,7 @@ static float heading_update(acs_state *s, const float r[9], const float m[3], fl
 {
     const float mx = m[0], my = m[1], mz = m[2];
     float n0, n1, n2, f0, f1, f2, delta_y, m_norm, sdip, n_ref0, s_ref0, c_n0, c_d0, g_n, g_d, g_i, c_n, c_d;
-    float g_sum, steady, disturbed, new_t, accept, gate, r_y, k_y, gam, gc, n_ref, s_ref, i_0;
+    float g_sum, steady, disturbed, new_t, accept, gate, r_y, k_y, gam, gc, n_ref, s_ref;
     n0 = (r[0] * mx + r[1] * my) + r[2] * mz;
     n1 = (r[3] * mx + r[4] * my) + r[5] * mz;
     n2 = (r[6] * mx + r[7] * my) + r[8] * mz;
@@ -150,8 +150,7 @@ static float heading_update(acs_state *s, const float r[9], const float m[3], fl
     g_d = field_gate_d(sdip, s_ref0);
     /* the heading innovation beyond 3 sigma of the heading estimate: a field turned in the
      * horizontal plane disagrees with the gyro-propagated heading */
-    i_0 = ACS_MAG_INNOV_THRESHOLD + 3.0f * sqrtf(*p_yaw);
-    g_i = acs_excess_step(ACS_MAG_INNOV_SHARPNESS * (fabsf(delta_y) - i_0), -(ACS_MAG_INNOV_SHARPNESS * i_0));
+    g_i = acs_deviation_gate(fabsf(delta_y), ACS_MAG_INNOV_SHARPNESS, ACS_MAG_INNOV_THRESHOLD + 3.0f * sqrtf(*p_yaw));
     if (s->gyr_clip) { /* after a clipped gyro the propagated heading is the suspect one */
         g_i = 0.0f;
     }

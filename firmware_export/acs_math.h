@@ -92,6 +92,13 @@ static inline float acs_excess_step(float z, float z0)
     return (e > 0.0f ? e : 0.0f) * (1.0f / (1.0f - f)); /* a literal when z0 is constant */
 }
 
+/* a magnetic gate of a deviation r >= 0, threshold r0, sharpness k: e(k (r - r0); -k r0),
+ * 0 at r = 0 (core.deviation_gate) */
+static inline float acs_deviation_gate(float r, float k, float r0)
+{
+    return acs_excess_step(k * (r - r0), -(k * r0));
+}
+
 /* h(z) = u^2 (3 - 2u), u = clip((z + 1)/2, 0, 1): core.hermite_step, the rest detector */
 static inline float acs_hermite_step(float z)
 {

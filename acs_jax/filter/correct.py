@@ -52,7 +52,7 @@ from jaxtyping import Array, Float
 
 from acs_jax.calibration.model import Correction, correct_acc, correct_mag
 from acs_jax.filter.inputs import Inputs
-from acs_jax.filter.ops import REST_SHARPNESS, alpha, correction_coefficients, excess_step, hermite_step, mtv, mv, norm3, smooth_step, tilt_vec
+from acs_jax.filter.ops import REST_SHARPNESS, alpha, correction_coefficients, deviation_gate, hermite_step, mtv, mv, norm3, smooth_step, tilt_vec
 from acs_jax.filter.params import FilterParams
 from acs_jax.filter.propagate import Propagated, interval_mean, mag_interval_mean
 from acs_jax.filter.state import Attitude, Gates, LowPass, MagRefs, State
@@ -167,14 +167,13 @@ def heading_update(p: FilterParams, state: State, rot: Float[Array, "3 3"], mag:
     def field_gates(n_ref, s_ref):
         r_n = jnp.abs(m_norm / jnp.maximum(n_ref, 1e-6) - 1.0)
         r_d = jnp.abs(sdip - s_ref)
-        return (excess_step(p.mag_norm_sharpness * (r_n - p.mag_norm_threshold), -p.mag_norm_sharpness * p.mag_norm_threshold),
-                excess_step(p.mag_dip_sharpness * (r_d - p.mag_dip_threshold), -p.mag_dip_sharpness * p.mag_dip_threshold))
+        return (deviation_gate(r_n, p.mag_norm_sharpness, p.mag_norm_threshold),
+                deviation_gate(r_d, p.mag_dip_sharpness, p.mag_dip_threshold))
 
     g_n, g_d = field_gates(n_ref0, s_ref0)
     # heading innovation beyond 3 σ of the heading estimate: a field turned in the horizontal
     # plane (norm and dip unchanged) disagrees with the gyro-propagated heading
-    i_0 = p.mag_innov_threshold + 3.0 * jnp.sqrt(p_yaw)
-    g_i = excess_step(p.mag_innov_sharpness * (jnp.abs(delta_y) - i_0), -p.mag_innov_sharpness * i_0)
+    g_i = deviation_gate(jnp.abs(delta_y), p.mag_innov_sharpness, p.mag_innov_threshold + 3.0 * jnp.sqrt(p_yaw))
     if trust_compass is not None:  # after a clipped gyro the propagated heading is the suspect one
         g_i = jnp.where(trust_compass, 0.0, g_i)
     # new-field time-out: while the field is disturbed but steady (the candidate, a short

@@ -19,7 +19,7 @@ from acs_jax.filter.inputs import Inputs
 
 __all__ = [
     "TWO_PI", "REST_SHARPNESS", "GYR_MAX", "ACC_MAX", "MAG_MAX", "TEMP_MIN", "TEMP_MAX", "DT_MAX", "saturate",
-    "clip_flags", "CLIP_FRACTION", "smooth_step", "excess_step", "hermite_step", "alpha", "Coeffs", "CorrCoeffs", "coefficients", "correction_coefficients",
+    "clip_flags", "CLIP_FRACTION", "smooth_step", "excess_step", "deviation_gate", "hermite_step", "alpha", "Coeffs", "CorrCoeffs", "coefficients", "correction_coefficients",
     "earth_lp_constants",
 ]
 
@@ -96,6 +96,13 @@ def excess_step(z, z0):
     f = smooth_step(z0)
     # times the reciprocal: for a constant z₀ the C folds it into one literal (no division)
     return jnp.maximum(smooth_step(z) - f, 0.0) * (1.0 / (1.0 - f))
+
+
+def deviation_gate(r, k, r0):
+    """A magnetic gate: ``e(k (r − r₀); −k r₀)`` of a deviation ``r ≥ 0`` with threshold
+    ``r₀`` and sharpness ``k`` (:func:`excess_step`): 0 at ``r = 0``, ½-ish at the threshold,
+    1 far beyond it."""
+    return excess_step(k * (r - r0), -(k * r0))
 
 
 def hermite_step(z):
