@@ -184,3 +184,17 @@ def test_every_preset_loads_and_draws():
     assert nesl.rate_hz == 50.0
     assert nesl.acc.lsb[0] == pytest.approx(0.018 * GRAVITY, rel=1e-3)  # 18 mg/digit
     assert np.rad2deg(nesl.gyr.range) == pytest.approx([300, 300, 100], rel=1e-3)
+
+
+@pytest.mark.parametrize("rate", [50.0, 100.0, 300.0])
+def test_bmm150_noise_is_the_datasheet_per_sample_rms_at_any_rate(rate):
+    """The BMM150 datasheet gives its noise as 0.6 µT rms per reading (regular preset): the
+    chip averages its repetitions inside each conversion. The simulated unit at rest must read
+    that at every output rate (a density without a low-pass gave 0.2·√600 = 4.9 µT per sample,
+    growing with the simulator's internal rate)."""
+    from acs_jax.sim.disturbances import disturbance_recordings
+
+    (rec, _), = disturbance_recordings((0,), (rate,), 8.0, ("field_step",))
+    rest = rec.mag[: int(2.5 * rate)]  # the scenarios rest for their first 3 s
+    rms = float(np.sqrt(np.mean(np.var(rest, axis=0))))
+    assert 0.5 < rms < 0.72, f"{rate:.0f} Hz: {rms:.2f} µT rms per sample, datasheet 0.6 µT"
