@@ -8,8 +8,10 @@ export → report (``acs-jax demo``, :mod:`acs_jax.cli.demo`).
 2. :func:`calibrate` — the paper's six-position (accelerometer, eq. 1) and rate-table (gyro,
    eq. 2) tests simulated with that same unit and fitted
    (:func:`acs_jax.sim.calibration_procedures.paper_calibration`); fitted vs true parameters.
-3. :func:`tune` — Adam on the differentiable filter over the training walks
-   (:mod:`acs_jax.tune`), loss = mean per-recording RMSE of the total error angle (Huber).
+3. :func:`tune` — Adam on the differentiable filter over two thirds of the training walks
+   (:mod:`acs_jax.tune`), loss = mean per-recording RMSE of the total error angle (Huber) plus
+   a pull towards the defaults; the step kept is the one best on the other third (step 0, the
+   defaults, included).
 4. :func:`evaluate` — BROAD metric (:func:`acs_jax.metrics.broad_rmse`) of default and tuned
    parameters, and of Madgwick's filter (β = 0.1 rad/s) as a baseline, on the training and
    the fresh walks.
@@ -180,10 +182,27 @@ def calibrate(errors, spec, out_dir: Path, seed: int = 0, hold_s: float = 10.0):
 
 
 # ------------------------------------------------------------------ 3. tune
+PRIOR_WEIGHT = 1e-3  # λ of the pull towards the defaults, λ Σ (θ − θ₀)² on the raw values (as benchmarks/corpus_tuning.py)
+
+
+def split_walks(train: list[Recording]) -> tuple[list[Recording], list[Recording]]:
+    """The training walks split into the walks the fit descends on and the validation walks
+    that choose the kept step: every third walk (at least one, and at least one left to fit)."""
+    if len(train) < 2:
+        return list(train), []
+    val = [r for i, r in enumerate(train) if i % 3 == 2] or [train[-1]]
+    fit = [r for r in train if all(r is not v for v in val)]
+    return fit, val
+
+
 def tune(train: list[Recording], calib, sizes: Sizes, out_dir: Path, progress=None):
     """Adam on the free filter parameters over the training walks; writes ``tuned.toml``.
 
-    Loss: mean over walks of the RMSE of the total BROAD error angle (Huber, δ = 5°).
+    Loss: mean over walks of the RMSE of the total BROAD error angle (Huber, δ = 5°), plus
+    ``PRIOR_WEIGHT · Σ (θ − θ₀)²`` towards the defaults. The training walks are split
+    (:func:`split_walks`): the fit descends on some, and the kept parameters are those of the
+    evaluated step (every ``tune_steps // 4``, step 0 = the defaults included) with the lowest
+    RMSE on the others, so a fit that helps only the walks it descends on is not kept.
     Returns ``(tuned FilterParams, info)``; raises :class:`Unavailable` without ``acs_jax.tune``.
     """
     _optional("acs_jax.tune", "tuning")
@@ -192,24 +211,31 @@ def tune(train: list[Recording], calib, sizes: Sizes, out_dir: Path, progress=No
     from acs_jax.tune import FreeSet, LossSpec, Trainer, TrainSettings, make_data
 
     s = TrainSettings(steps=sizes.tune_steps, lr=0.08, lr_final=0.1, clip=1.0, seed=0, seg_len=sizes.seg_len,
-                      chunk=64, eval_every=max(1, sizes.tune_steps // 3), patience=10**6, checkpoint_every=10**6,
-                      use_mag=True)
-    data = make_data(train, sizes.seg_len)
+                      chunk=64, eval_every=max(1, sizes.tune_steps // 4), patience=10**6, checkpoint_every=10**6,
+                      use_mag=True, prior_weight=PRIOR_WEIGHT)
+    fit_walks, val_walks = split_walks(train)
+    data = make_data(fit_walks, sizes.seg_len)
+    val = make_data(val_walks, sizes.seg_len) if val_walks else None
     spec = LossSpec(w_total=1.0, huber_deg=5.0, reduce="rmse")
     config = filter_config()
-    trainer = Trainer(FilterParams.default(), calib, FreeSet(FREE), data, None, spec, s, config=config)
+    trainer = Trainer(FilterParams.default(), calib, FreeSet(FREE), data, val, spec, s, config=config)
     res = trainer.fit(progress=progress)
     params, _ = trainer.params_of(res.theta)
     h0, hb = res.history[0], next(h for h in res.history if h["step"] == res.best_step)
     meta = {"steps": res.steps_done, "best_step": res.best_step, "seconds": round(res.seconds, 2),
-            "train_recordings": list(data.names), "free": list(FREE),
-            "train_total_rmse_deg_before": h0["train_rmse"][0], "train_total_rmse_deg_after": hb["train_rmse"][0]}
+            "train_recordings": list(data.names), "val_recordings": list(val.names) if val is not None else [],
+            "free": list(FREE), "prior_weight": PRIOR_WEIGHT,
+            "train_total_rmse_deg_before": h0["train_rmse"][0], "train_total_rmse_deg_after": hb["train_rmse"][0],
+            "val_total_rmse_deg_before": h0["val_rmse"][0] if h0["val_rmse"] else float("nan"),
+            "val_total_rmse_deg_after": hb["val_rmse"][0] if hb["val_rmse"] else float("nan")}
+    history = [{"step": h["step"], "fit_total_rmse_deg": h["train_rmse"][0],
+                "val_total_rmse_deg": h["val_rmse"][0] if h["val_rmse"] else None} for h in res.history]
     path = out_dir / "tuned.toml"
     save_filter_params(path, params, extra_tables={"tuning": meta},
                        header="acs_jax filter parameters tuned by `acs-jax demo` on simulated hexapod walks", config=config)
     changed = {n: {"default": float(np.asarray(FilterParams.default().value(n))), "tuned": float(np.asarray(params.value(n)))}
                for n in FREE}
-    return params, {**meta, "path": str(path.resolve()), "params": changed}
+    return params, {**meta, "history": history, "path": str(path.resolve()), "params": changed}
 
 
 # ------------------------------------------------------------------ 4. evaluate
@@ -412,9 +438,16 @@ def story_markdown(S: dict, table: dict) -> str:
     tu = st["tune"]
     lines += [""]
     if tu.get("available"):
-        lines.append(f"3. **Tune**: {tu['steps']} Adam steps on the training walks ({', '.join(tu['free'])}); "
-                     f"training total RMSE {tu['train_total_rmse_deg_before']:.3f}° → {tu['train_total_rmse_deg_after']:.3f}° "
-                     "(`tuned.toml`).")
+        nv = len(tu.get("val_recordings", []))
+        kept = (f"the kept step ({tu['best_step']}) is the one best on the {nv} validation walk(s) "
+                f"({tu['val_total_rmse_deg_before']:.3f}° → {tu['val_total_rmse_deg_after']:.3f}°)"
+                if nv else "no walk left to validate on, so the last evaluated step is kept")
+        if nv and tu["best_step"] == 0:
+            kept += ": no step beat the defaults there, so `tuned.toml` holds the defaults"
+        lines.append(f"3. **Tune**: {tu['steps']} Adam steps on {len(tu['train_recordings'])} of the training walks "
+                     f"({', '.join(tu['free'])}), pulled towards the defaults (λ = {tu['prior_weight']:g}); "
+                     f"their total RMSE {tu['train_total_rmse_deg_before']:.3f}° → {tu['train_total_rmse_deg_after']:.3f}°; "
+                     f"{kept} (`tuned.toml`).")
     else:
         lines.append(f"3. **Tune**: skipped — {tu['reason']}; default parameters used.")
     lines += ["4. **Evaluate**: BROAD metric, mean over walks [°]:", "",
@@ -521,12 +554,16 @@ def run_demo(out_dir: str | Path, quick: bool = False, seed: int = 0, echo: Call
     from acs_jax.filter.params import FilterParams
 
     default = FilterParams.default()
-    t0 = begin(3, f"tune: {sizes.tune_steps} Adam steps on the {len(train)} training walks")
+    n_fit = len(split_walks(train)[0])
+    t0 = begin(3, f"tune: {sizes.tune_steps} Adam steps on {n_fit} of the {len(train)} training walks, "
+                  f"the step kept chosen on the other {len(train) - n_fit}")
     try:
         pbar = (lambda **kw: progress(desc="tune", leave=False, **kw)) if progress else None
         tuned, info = tune(train, calib, sizes, out, progress=pbar)
-        echo(f"    training total RMSE {info['train_total_rmse_deg_before']:.3f}° → "
-             f"{info['train_total_rmse_deg_after']:.3f}° (best step {info['best_step']})")
+        echo(f"    fit walks total RMSE {info['train_total_rmse_deg_before']:.3f}° → "
+             f"{info['train_total_rmse_deg_after']:.3f}°, validation walks {info['val_total_rmse_deg_before']:.3f}° → "
+             f"{info['val_total_rmse_deg_after']:.3f}° (kept step {info['best_step']}"
+             f"{': no step beat the defaults, so the defaults are kept' if info['best_step'] == 0 else ''})")
         for n, v in info["params"].items():
             echo(f"    {n:<22} {v['default']:>10.4g} → {v['tuned']:>10.4g}")
         S["outputs"]["tuned_params"] = info["path"]

@@ -69,7 +69,14 @@ def test_demo_numbers_sane(quick_run):
     if tune["available"]:
         assert (out / "tuned.toml").exists()
         assert table["train"]["tuned"]["mean"]["total"] <= d + 0.05
-        assert tune["train_total_rmse_deg_after"] <= tune["train_total_rmse_deg_before"] + 1e-6
+        # the kept step is the evaluated step (step 0, the defaults, included) with the lowest
+        # RMSE on the validation walks, which the fit never descended on
+        hist = tune["history"]
+        assert hist[0]["step"] == 0 and len(hist) >= 2 and tune["val_recordings"]
+        assert not set(tune["val_recordings"]) & set(tune["train_recordings"])
+        best = min(hist, key=lambda h: h["val_total_rmse_deg"])
+        assert tune["best_step"] == best["step"]
+        assert tune["val_total_rmse_deg_after"] <= tune["val_total_rmse_deg_before"] + 1e-9
     else:
         assert "not available" in tune["reason"] and "tuned" not in table["train"]
     ex = s["steps"]["export"]
@@ -135,3 +142,15 @@ def test_report_says_when_tuning_does_not_carry_over():
     good = {"train": {"default": rows(1.6), "tuned": rows(1.5), "madgwick": rows(1.9)},
             "eval": {"default": rows(1.3), "tuned": rows(1.2), "madgwick": rows(2.0)}}
     assert _generalisation_notes(good) == []
+
+
+def test_split_walks_keeps_a_validation_walk_and_a_fit_walk():
+    """Every third training walk validates (at least one), the rest are fitted (at least one),
+    and no walk is in both."""
+    walks = [object() for _ in range(7)]
+    fit, val = demo.split_walks(walks)
+    assert val == [walks[2], walks[5]] and fit == [w for i, w in enumerate(walks) if i not in (2, 5)]
+    fit, val = demo.split_walks(walks[:2])
+    assert fit == [walks[0]] and val == [walks[1]]
+    fit, val = demo.split_walks(walks[:1])
+    assert fit == [walks[0]] and val == []
