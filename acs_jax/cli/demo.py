@@ -34,10 +34,11 @@ def register(subparsers) -> None:
         help="the whole story on simulated data: simulate, calibrate, tune, evaluate, export, report",
         description="On simulated data only (no downloads): a MuJoCo-MJX hexapod walks with one simulated unit of "
         "the paper's IMU; the unit is calibrated from simulated six-position and rate-table sessions; the filter "
-        "is tuned by gradient descent on the training walks; default, tuned and Madgwick are scored with the BROAD "
+        "is tuned by gradient descent on two thirds of the training walks, keeping the step (the defaults included) that is "
+        "best on the other third; default, tuned and Madgwick are scored with the BROAD "
         "metric on fresh walks; the C firmware is exported, built and checked against JAX; a report with figures "
         "and a Foxglove MCAP is written. Steps whose capability is missing from this build are skipped with a "
-        "message. About 1.5 minutes and 75 CPU-seconds on a 2-core CPU (--quick: about 1 minute).",
+        "message. About 1.5 minutes and 130 CPU-seconds on a 2-core CPU (--quick: about 1 minute).",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument("--out", default="acs_jax_demo", metavar="DIR",
