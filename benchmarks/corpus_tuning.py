@@ -20,7 +20,12 @@ on G's *benchmark* trials (``benchmarks/generalisation.py``'s builders: full-len
 286 and 48 Hz, all Rasteiro files scored with the per-filter alignment fit, the simulated
 scenarios at 50/100/300 Hz with seeds 0…2). Then one fit on all groups: the candidate defaults.
 
-    python benchmarks/corpus_tuning.py [--quick] [--modes 9d,6d] [--steps N] [--json OUT]
+With ``--groups fine`` BROAD is three groups by type instead of one (``BROAD-rotation``,
+``BROAD-translation``, ``BROAD-disturbed``: the issue's "BROAD group type"; tapping, vibration and the
+magnets share one group, BROAD having one or four trials of each), each held out in turn and judged on
+its own benchmark trials at 286 and 48 Hz.
+
+    python benchmarks/corpus_tuning.py [--quick] [--modes 9d,6d] [--groups dataset|fine] [--steps N] [--json OUT]
 
 Writes ``benchmarks/results/corpus_tuning.json``, the LOGO-tuned files
 ``benchmarks/results/corpus_logo/<group>[_6d].toml`` and the candidates
@@ -52,7 +57,6 @@ FREE_9D = ("gyr_noise", "acc_noise", "acc_lp_earth_hz", "acc_lp_earth_damping", 
            "mag_innov_threshold", "mag_new_time",
            "bias_noise", "bias_rest_noise", "bias_motion_gain", "rest_gyr_threshold", "init_tilt_std", "init_yaw_std")
 FREE_6D = tuple(n for n in FREE_9D if not n.startswith("mag_") and n != "init_yaw_std")
-GROUPS = ("BROAD", "Rasteiro", "sim")
 # Rasteiro trains on its slow runs only (README: the 500-1500 mm/s runs' 15 Hz reference matches the gyro
 # poorly); as a held-out group it is judged on all 58 files, slow and fast apart
 RASTEIRO_TRAIN_SPEEDS = ("eV50p", "V_300")
@@ -63,8 +67,9 @@ def log(msg):
 
 
 # ============================================================================ corpus (training)
-def build_corpus(quick: bool):
-    """``{group: [CorpusPart]}`` of the training corpus."""
+def build_corpus(quick: bool, fine: bool = False):
+    """``{group: [CorpusPart]}`` of the training corpus; ``fine``: BROAD as three groups by type
+    (``BROAD-rotation``, ``BROAD-translation``, ``BROAD-disturbed``; :func:`acs_jax.tune.corpus.broad_type`)."""
     from acs_jax.tune import corpus as C
     from acs_jax.tune.config import data_root
     from benchmarks.generalisation import vqf_offline
@@ -86,6 +91,14 @@ def build_corpus(quick: bool):
     # Rasteiro's reference pre-aligned on VQF offline's 9D output (independent of our parameters)
     rpart = C.rasteiro_part(ras, reference=lambda r: vqf_offline(r, True), every=every)
     groups = {"BROAD": broad, "Rasteiro": [rpart], "sim": sims}
+    if fine:
+        del groups["BROAD"]
+        ks, kw = ((1, 3), {"every": 2}) if quick else ((1, 3), {})
+        for t in C.BROAD_TYPES:
+            sub = [r for r in b if C.broad_type(r.name) == t]
+            if len(sub) >= 2:
+                groups[f"BROAD-{t}"] = [C.broad_part(sub, k, group=f"BROAD-{t}", **kw) for k in ks]
+        groups = {g: groups[g] for g in sorted(groups, key=lambda g: (not g.startswith("BROAD"), g))}
     for g, parts in groups.items():
         for p in parts:
             p.weight = 1.0 / len(parts)  # every group weighs the same in the corpus loss
@@ -103,7 +116,7 @@ def windows_per_step(part, quick: bool) -> int:
 
 
 # ============================================================================ evaluation (held-out)
-def eval_trials(quick: bool, seeds: int):
+def eval_trials(quick: bool, seeds: int, fine: bool = False):
     """``{eval group: (trials, align)}``: the benchmark's trials (generalisation.py's builders)."""
     from acs_jax.sim.decimate import decimate
     from benchmarks import generalisation as G
@@ -120,9 +133,17 @@ def eval_trials(quick: bool, seeds: int):
         sim = [r for r, _ in disturbance_recordings((0,), (50.0, 300.0), 20.0, ("field_step",))]
     else:
         sim = [r for r, _ in G.sim_trials(False, seeds)]
-    out = {"BROAD@286Hz": (b, False), "BROAD@48Hz": ([decimate(r, 6) for r in b], False),
-           "Rasteiro slow": ([r for r, g in ras if g[0].endswith("/slow")], True),
-           "Rasteiro fast": ([r for r, g in ras if g[0].endswith("/fast")], True)}
+    out = {"BROAD@286Hz": (b, False), "BROAD@48Hz": ([decimate(r, 6) for r in b], False)}
+    if fine:
+        from acs_jax.tune.corpus import BROAD_TYPES, broad_type
+
+        for t in BROAD_TYPES:
+            sub = [r for r in b if broad_type(r.name) == t]
+            if sub:
+                out[f"BROAD-{t}@286Hz"] = (sub, False)
+                out[f"BROAD-{t}@48Hz"] = ([decimate(r, 6) for r in sub], False)
+    out["Rasteiro slow"] = ([r for r, g in ras if g[0].endswith("/slow")], True)
+    out["Rasteiro fast"] = ([r for r, g in ras if g[0].endswith("/fast")], True)
     for rate in sorted({round(r.sample_rate) for r in sim}):
         out[f"sim@{rate}Hz"] = ([r for r in sim if round(r.sample_rate) == rate], False)
     return out
@@ -231,7 +252,10 @@ def main(argv=None):
                          "on the worst part's inner validation, so a set worse than the defaults on any part is never kept")
     ap.add_argument("--temperature", type=float, default=0.02, help="--reduce worst: temperature of the smooth maximum")
     ap.add_argument("--seeds", type=int, default=3, help="benchmark sim seeds to evaluate on (0 … N−1)")
-    ap.add_argument("--folds", default="BROAD,Rasteiro,sim,all")
+    ap.add_argument("--groups", choices=("dataset", "fine"), default="dataset",
+                    help="what a fold holds out: a whole dataset (BROAD, Rasteiro, sim), or 'fine': BROAD split by "
+                         "group type (BROAD-rotation, BROAD-translation, BROAD-disturbed) beside Rasteiro and sim")
+    ap.add_argument("--folds", default=None, help="comma-separated groups to hold out, and 'all' (default: every group, then all)")
     ap.add_argument("--json", default=None)
     ap.add_argument("--out-dir", default=None, help="LOGO files (default benchmarks/results/corpus_logo)")
     ap.add_argument("--candidate-dir", default=None, help="candidate files (default configs/)")
@@ -254,10 +278,11 @@ def main(argv=None):
     from acs_jax.filter.config import FilterConfig
     from benchmarks.generalisation import vqf_online
 
-    groups = build_corpus(args.quick)
-    evals = eval_trials(args.quick, args.seeds)
+    fine = args.groups == "fine"
+    groups = build_corpus(args.quick, fine)
+    evals = eval_trials(args.quick, args.seeds, fine)
     log("evaluation groups: " + ", ".join(f"{k} ({len(v[0])})" for k, v in evals.items()))
-    folds = [f for f in args.folds.split(",") if f]
+    folds = [f for f in args.folds.split(",") if f] if args.folds else [*groups, "all"]
     from acs_jax.filter.files import load_filter
 
     shipped = FilterConfig.shipped()
@@ -308,7 +333,7 @@ def main(argv=None):
                 "command": "python benchmarks/corpus_tuning.py " + " ".join(argv if argv is not None else sys.argv[1:]),
                 "settings": {"steps": args.steps, "eval_every": args.eval_every, "patience": args.patience,
                              "lr": args.lr, "lr_final": 0.1, "prior_weight": args.prior_weight, "reduce": args.reduce, "temperature": args.temperature,
-                             "free_9d": list(FREE_9D), "free_6d": list(FREE_6D)},
+                             "groups": args.groups, "free_9d": list(FREE_9D), "free_6d": list(FREE_6D)},
                 "seconds": seconds, "markdown": md})
     write_json(json_path, out)
     log(f"total {seconds:.0f} s; wrote {json_path}")

@@ -228,3 +228,16 @@ def test_align_reference_undoes_a_constant_misalignment():
     dots = np.abs(np.sum(out.quat_ref * q, axis=1))
     assert np.min(dots) > 1 - 1e-9
     np.testing.assert_allclose(np.abs(out.extras["align_E"] @ E), 1.0, atol=1e-9)
+
+
+def test_broad_type_sorts_trials_into_the_issue_group_types():
+    """``--groups fine`` holds out BROAD by group type: the undisturbed trials by motion, every
+    disturbance kind together (BROAD has one tapping and one vibration trial)."""
+    from acs_jax.tune.corpus import BROAD_TYPES, broad_type
+
+    names = {"01_undisturbed_slow_rotation_A": "rotation", "09_undisturbed_fast_rotation_with_breaks_B": "rotation",
+             "10_undisturbed_slow_translation_A": "translation", "18_undisturbed_fast_translation_with_breaks_B": "translation",
+             "24_disturbed_tapping_A": "disturbed", "26_disturbed_phone_vibration_A": "disturbed",
+             "29_disturbed_stationary_magnet_B": "disturbed", "35_disturbed_attached_magnet_4cm@95Hz": "disturbed"}
+    assert {n: broad_type(n) for n in names} == names
+    assert set(names.values()) == set(BROAD_TYPES)

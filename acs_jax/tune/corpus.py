@@ -51,7 +51,7 @@ import numpy as np
 
 from acs_jax.recording import Recording
 
-__all__ = ["CorpusPart", "TRAIN_SEEDS", "broad_part", "broad_recordings", "rasteiro_recordings", "rasteiro_part",
+__all__ = ["CorpusPart", "TRAIN_SEEDS", "BROAD_TYPES", "broad_type", "broad_part", "broad_recordings", "rasteiro_recordings", "rasteiro_part",
            "sim_part", "training_parts", "align_reference", "split_sources", "source_of", "seg_len_for", "defaults_reference"]
 
 TRAIN_SEEDS = (100, 101)  # simulated training seeds; benchmarks/generalisation.py evaluates on 0, 1, 2
@@ -123,15 +123,27 @@ def broad_recordings(root: str | Path, names: Sequence[str] | None = None) -> li
     return [load_broad(p) for p in files]
 
 
+BROAD_TYPES = ("rotation", "translation", "disturbed")
+
+
+def broad_type(name: str) -> str:
+    """The BROAD group type of a trial, from its name (``01_undisturbed_slow_rotation_A``):
+    ``rotation`` or ``translation`` for the undisturbed trials, ``disturbed`` for the tapping,
+    vibration and magnet trials (too few of each kind to be a group of their own)."""
+    if "_undisturbed_" not in name:
+        return "disturbed"
+    return "rotation" if "rotation" in name else "translation"
+
+
 def broad_part(recs: Sequence[Recording], k: int = 1, max_seconds: float | None = None, chunk: int = 64,
-               every: int = 4) -> CorpusPart:
+               every: int = 4, group: str = "BROAD") -> CorpusPart:
     """BROAD trials decimated by ``k`` (1: as recorded), split by source, truncated to ``max_seconds``."""
     from acs_jax.sim.decimate import decimate
 
     d = [decimate(r, k) for r in recs]
     rate = float(np.median([r.sample_rate for r in d]))
     tr, va = split_sources(d, every)
-    return CorpusPart("BROAD", rate, _truncate(tr, max_seconds), _truncate(va, max_seconds), seg_len_for(rate, chunk))
+    return CorpusPart(group, rate, _truncate(tr, max_seconds), _truncate(va, max_seconds), seg_len_for(rate, chunk))
 
 
 # ---------------------------------------------------------------------------- Rasteiro
