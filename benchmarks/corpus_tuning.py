@@ -22,7 +22,7 @@ scenarios at 50/100/300 Hz with seeds 0…2). Then one fit on all groups: the ca
 
 With ``--groups fine`` BROAD is three groups by type instead of one (``BROAD-rotation``,
 ``BROAD-translation``, ``BROAD-disturbed``: the issue's "BROAD group type"; tapping, vibration and the
-magnets share one group, BROAD having one or four trials of each), each held out in turn and judged on
+magnets share one group, BROAD having one to four trials of each kind), each held out in turn and judged on
 its own benchmark trials at 286 and 48 Hz.
 
     python benchmarks/corpus_tuning.py [--quick] [--modes 9d,6d] [--groups dataset|fine] [--steps N] [--json OUT]
