@@ -441,7 +441,7 @@ def story_markdown(S: dict, table: dict) -> str:
         nv = len(tu.get("val_recordings", []))
         kept = (f"the kept step ({tu['best_step']}) is the one best on the {nv} validation walk(s) "
                 f"({tu['val_total_rmse_deg_before']:.3f}° → {tu['val_total_rmse_deg_after']:.3f}°)"
-                if nv else "no walk left to validate on, so the last evaluated step is kept")
+                if nv else "no walk left to validate on, so the step best on the fit walks is kept")
         if nv and tu["best_step"] == 0:
             kept += ": no step beat the defaults there, so `tuned.toml` holds the defaults"
         lines.append(f"3. **Tune**: {tu['steps']} Adam steps on {len(tu['train_recordings'])} of the training walks "
