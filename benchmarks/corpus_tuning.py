@@ -78,27 +78,21 @@ def build_corpus(quick: bool, fine: bool = False):
     t0 = time.perf_counter()
     if quick:
         b = [r.slice(0, 286 * 40) for r in C.broad_recordings(root)[:4]]
-        broad = [C.broad_part(b, 1, every=2), C.broad_part(b, 3, every=2)]
         ras = [r for r, _ in C.rasteiro_recordings(root, speeds=("eV50p",))][:4]
         sims = [C.sim_part(50.0, seeds=(100,), val_seeds=(200,), seconds=20.0, kinds=("field_step",))]
         every = 2
     else:
         b = C.broad_recordings(root)
-        broad = [C.broad_part(b, 1), C.broad_part(b, 3)]
         ras = [r for r, _ in C.rasteiro_recordings(root, speeds=RASTEIRO_TRAIN_SPEEDS)]
         sims = [C.sim_part(50.0, val_seeds=(200,)), C.sim_part(100.0, val_seeds=(200,))]
         every = 4
+    # BROAD as one group, or (fine) one group per type with at least two trials to split
+    broad = {"BROAD": b} if not fine else {f"BROAD-{t}": s for t in C.BROAD_TYPES
+                                           if len(s := [r for r in b if C.broad_type(r.name) == t]) >= 2}
+    groups = {g: [C.broad_part(recs, k, every=every, group=g) for k in (1, 3)] for g, recs in broad.items()}
     # Rasteiro's reference pre-aligned on VQF offline's 9D output (independent of our parameters)
-    rpart = C.rasteiro_part(ras, reference=lambda r: vqf_offline(r, True), every=every)
-    groups = {"BROAD": broad, "Rasteiro": [rpart], "sim": sims}
-    if fine:
-        del groups["BROAD"]
-        ks, kw = ((1, 3), {"every": 2}) if quick else ((1, 3), {})
-        for t in C.BROAD_TYPES:
-            sub = [r for r in b if C.broad_type(r.name) == t]
-            if len(sub) >= 2:
-                groups[f"BROAD-{t}"] = [C.broad_part(sub, k, group=f"BROAD-{t}", **kw) for k in ks]
-        groups = {g: groups[g] for g in sorted(groups, key=lambda g: (not g.startswith("BROAD"), g))}
+    groups["Rasteiro"] = [C.rasteiro_part(ras, reference=lambda r: vqf_offline(r, True), every=every)]
+    groups["sim"] = sims
     for g, parts in groups.items():
         for p in parts:
             p.weight = 1.0 / len(parts)  # every group weighs the same in the corpus loss
