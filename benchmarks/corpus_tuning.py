@@ -25,7 +25,13 @@ With ``--groups fine`` BROAD is three groups by type instead of one (``BROAD-rot
 magnets share one group, BROAD having one to four trials of each kind), each held out in turn and judged on
 its own benchmark trials at 286 and 48 Hz.
 
-    python benchmarks/corpus_tuning.py [--quick] [--modes 9d,6d] [--groups dataset|fine] [--steps N] [--json OUT]
+Defaults (session 12): ``--groups fine --reduce worst``. With them no 9D fold moved off the defaults (no step
+of the descent was better than the defaults on every training part's inner validation, so the held-out group
+was never worse), and one 6D fold of five moved (BROAD-translation held out: 0.01° worse there)
+(``benchmarks/RESULTS.md`` → Corpus tuning). The session-7…11 runs used ``--groups dataset --reduce mean``
+(moved, and worse on held-out BROAD and sim).
+
+    python benchmarks/corpus_tuning.py [--quick] [--modes 9d,6d] [--groups fine|dataset] [--reduce worst|mean] [--steps N] [--json OUT]
 
 Writes ``benchmarks/results/corpus_tuning.json``, the LOGO-tuned files
 ``benchmarks/results/corpus_logo/<group>[_6d].toml`` and the candidates
@@ -240,15 +246,17 @@ def main(argv=None):
     ap.add_argument("--patience", type=int, default=2)
     ap.add_argument("--lr", type=float, default=0.08)
     ap.add_argument("--prior-weight", type=float, default=1e-3)
-    ap.add_argument("--reduce", choices=("mean", "worst"), default="mean",
-                    help="corpus loss over the training parts: mean of the relative changes, or their smooth "
-                         "maximum (group-robust: a step must help the part that gains least); 'worst' also selects "
-                         "on the worst part's inner validation, so a set worse than the defaults on any part is never kept")
+    ap.add_argument("--reduce", choices=("mean", "worst"), default="worst",
+                    help="corpus loss over the training parts: 'worst' (default) their smooth maximum (group-robust: "
+                         "a step must help the part that gains least), and the kept step is the one with the smallest "
+                         "worst inner-validation change, so a set worse than the defaults on any training part's "
+                         "validation is never kept; 'mean' the mean of the relative changes, selected on the mean")
     ap.add_argument("--temperature", type=float, default=0.02, help="--reduce worst: temperature of the smooth maximum")
     ap.add_argument("--seeds", type=int, default=3, help="benchmark sim seeds to evaluate on (0 … N−1)")
-    ap.add_argument("--groups", choices=("dataset", "fine"), default="dataset",
-                    help="what a fold holds out: a whole dataset (BROAD, Rasteiro, sim), or 'fine': BROAD split by "
-                         "group type (BROAD-rotation, BROAD-translation, BROAD-disturbed) beside Rasteiro and sim")
+    ap.add_argument("--groups", choices=("dataset", "fine"), default="fine",
+                    help="what a fold holds out: 'fine' (default) BROAD split by group type (BROAD-rotation, "
+                         "BROAD-translation, BROAD-disturbed) beside Rasteiro and sim, or 'dataset': a whole dataset "
+                         "(BROAD, Rasteiro, sim)")
     ap.add_argument("--folds", default=None, help="comma-separated groups to hold out, and 'all' (default: every group, then all)")
     ap.add_argument("--json", default=None)
     ap.add_argument("--out-dir", default=None, help="LOGO files (default benchmarks/results/corpus_logo)")
