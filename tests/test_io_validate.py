@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from acs_jax.io import load_csv, load_recording, save_csv, validate
-from acs_jax.io.validate import gyro_scale_fit
+from acs_jax.io.validate import gyro_scale_fit, time_base_bursts
 from acs_jax.recording import Recording, RecordingError
 from conftest import FIXTURES, data_root, needs_data
 
@@ -273,3 +273,43 @@ def test_all_real_broad_trials_pass_validation():
     assert files
     for p in files:
         validate(load_broad(p))
+
+
+def _retimed(t_new):
+    rec = load_recording(FIX)
+    n = min(rec.n, len(t_new))
+    return Recording(t=np.asarray(t_new[:n]), gyr=rec.gyr[:n], acc=rec.acc[:n], mag=rec.mag[:n], name="retimed")
+
+
+def test_time_stamps_in_bursts_are_warned_about():
+    # 100 Hz samples delivered 4 at a time every 40 ms (receive times 0.5 ms apart inside a packet)
+    t = np.repeat(np.arange(0, 2000, 4) * 0.01, 4) + np.tile([0.0, 5e-4, 1e-3, 1.5e-3], 500)
+    rec = validate(_retimed(t), check_units=False)
+    (w,) = rec.extras["warnings"]
+    assert "time stamps arrive in bursts" in w and "75 %" in w and "10.0 ms" in w
+    b = time_base_bursts(t)
+    assert b["period_s"] == pytest.approx(0.01, rel=1e-3) and b["max_s"] == pytest.approx(0.0385, rel=1e-3)
+
+
+@pytest.mark.parametrize("case", ["uniform", "jitter", "dropped", "gap"])
+def test_steady_clocks_are_not_warned_about(case):
+    rng = np.random.default_rng(1)
+    t = np.arange(2000) * 0.01
+    if case == "jitter":  # ±30 % per step, as a phone's sensor events
+        t = np.cumsum(0.01 * (1.0 + 0.3 * rng.uniform(-1, 1, 2000)))
+    elif case == "dropped":  # 3 % of the samples lost: gaps of 2-3 periods, no bunching
+        t = t[rng.uniform(size=2000) > 0.03]
+    elif case == "gap":  # one long pause (a logger restarted)
+        t = np.concatenate([t[:1000], t[1000:] + 300.0])
+    assert time_base_bursts(t) is None
+    assert "warnings" not in validate(_retimed(t), check_units=False).extras
+
+
+@needs_data("rasteiro/DataSets/V1000/Sequencia3/MPU6050RM3100.mat")
+def test_real_rasteiro_receive_times_are_warned_about_and_broad_is_not():
+    from acs_jax.io.rasteiro import load_rasteiro
+
+    ras = load_rasteiro(data_root() / "rasteiro/DataSets/V1000/Sequencia3/MPU6050RM3100.mat")
+    assert any("time stamps arrive in bursts" in w for w in ras.extras.get("warnings", ()))
+    broad = load_recording(data_root() / "broad/02_undisturbed_slow_rotation_B.hdf5")
+    assert time_base_bursts(broad.t) is None

@@ -11,6 +11,18 @@ it on any recording (``validate(rec, declared_units={"gyr": "deg/s"})``). It rai
 * **timestamps** that repeat or go backwards (the rows);
 * **units** that contradict what the source declared, by the heuristics below.
 
+It *warns* (``extras["warnings"]``, which the command line prints) when the time stamps arrive in
+**bursts** (:func:`time_base_bursts`): a sensor sampling at a steady rate has time steps near
+its sample period ``T`` (here the median, over blocks of 32 steps, of the block's mean step:
+bursts and stalls average out inside a block, a rare long gap does not move the median), so
+when at least 5 % of the steps are shorter than 0.3 T and the longest is over 3 T, the stamps
+are the times the samples were *received* (a PC or radio link that buffers them), not the
+times they were taken. The filter integrates the gyro
+over each step, so a turn inside a burst is under-counted: measured on the Rasteiro fast runs
+(``benchmarks/RESULTS.md``, Generalisation, session 12), the gyro integrates 42–63° of a
+turn of at least 142° that arrives in one burst. Nothing is changed; the warning names the
+fractions so a user can go back to the sensor's own clock.
+
 Unit heuristics (all on the data already converted to SI by the loader):
 
 *Accelerometer.* At rest and on average over any recording of a walking, driving or
@@ -55,7 +67,7 @@ import numpy as np
 
 from acs_jax.recording import Recording, RecordingError
 
-__all__ = ["validate", "gyro_scale_fit", "DEG_PER_RAD", "SI_UNITS", "drop_duplicate_timestamps", "mag_to_ut",
+__all__ = ["validate", "time_base_bursts", "gyro_scale_fit", "DEG_PER_RAD", "SI_UNITS", "drop_duplicate_timestamps", "mag_to_ut",
            "mag_unit", "add_warning", "clean_reference", "MAG_NOMINAL_UT"]
 
 DEG_PER_RAD = 57.29577951308232
@@ -150,6 +162,39 @@ def _check_time(rec, where, columns, rows, label):
     if dup.size:
         raise RecordingError(f"{where}: duplicate timestamps ({tname}) at {_rows_text(dup, rows, label)} "
                              "(--repair-timestamps drops the repeated samples)")
+
+
+BURST_SHORT = 0.3  # a step under this fraction of the sample period is "bunched"
+BURST_FRACTION = 0.05  # … in at least this fraction of the steps
+BURST_GAP = 3.0  # … and a longest step over this many sample periods
+BURST_BLOCK = 32  # steps per block of the period estimate
+
+
+def time_base_bursts(t) -> dict | None:
+    """``{"short_fraction", "period_s", "max_s"}`` when the time stamps ``t`` (s) arrive in
+    bursts (module docstring), else None. Only positive steps count (repeats and reversals
+    are :func:`validate`'s errors)."""
+    d = np.diff(np.asarray(t, np.float64))
+    d = d[np.isfinite(d) & (d > 0)]
+    nb = d.size // BURST_BLOCK
+    if nb < 3:
+        return None
+    period = float(np.median(d[: nb * BURST_BLOCK].reshape(nb, BURST_BLOCK).mean(axis=1)))
+    short = float(np.mean(d < BURST_SHORT * period))
+    longest = float(d.max())
+    if short >= BURST_FRACTION and longest > BURST_GAP * period:
+        return {"short_fraction": short, "period_s": period, "max_s": longest}
+    return None
+
+
+def _check_time_base(rec, where):
+    b = time_base_bursts(rec.t)
+    if b is not None:
+        add_warning(rec, f"{where}: time stamps arrive in bursts ({100 * b['short_fraction']:.0f} % of the steps are under "
+                         f"{BURST_SHORT:g} x the mean sample period of {1e3 * b['period_s']:.1f} ms, the longest is "
+                         f"{1e3 * b['max_s']:.0f} ms): they look like receive times, not sample times; the gyro is "
+                         "integrated over each step, so a turn inside a burst is under-counted. Use the sensor's own "
+                         "time stamps if the log has them")
 
 
 def _check_acc(rec, where, declared):
@@ -317,6 +362,7 @@ def validate(
             rec = rec2
             add_warning(rec, f"{where}: dropped {k} sample(s) with a duplicate time stamp (--repair-timestamps)")
     _check_time(rec, where, columns, rows, row_label)
+    _check_time_base(rec, where)
     if check_units:
         _check_acc(rec, where, units["acc"])
         _check_gyr(rec, where, units["gyr"])
