@@ -305,7 +305,7 @@ def test_steady_clocks_are_not_warned_about(case):
     assert "warnings" not in validate(_retimed(t), check_units=False).extras
 
 
-@needs_data("rasteiro/DataSets/V1000/Sequencia3/MPU6050RM3100.mat")
+@needs_data("rasteiro/DataSets/V1000/Sequencia3/MPU6050RM3100.mat", "broad/02_undisturbed_slow_rotation_B.hdf5")
 def test_real_rasteiro_receive_times_are_warned_about_and_broad_is_not():
     from acs_jax.io.rasteiro import load_rasteiro
 
