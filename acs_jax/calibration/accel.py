@@ -67,6 +67,7 @@ def six_position(acc_means, names=None, g: float = G_DEFAULT, base: Calibration 
     ``sem`` (6, 3): standard errors of the face means (``σ/√n``), needed for the standard
     deviations of ``method="axes"``.
     """
+    dtype = jax.dtypes.canonicalize_dtype(dtype)  # float64 only under jax_enable_x64 (else float32, no warning)
     means = np.asarray(acc_means, np.float64).reshape(-1, 3)
     names = list(names) if names is not None else [None] * len(means)
     faces = {}
@@ -178,6 +179,7 @@ def multipose_acc(acc_means, g: float = G_DEFAULT, base: Calibration | None = No
     scaled by ``max(1, χ²/(P − 9))`` when the residuals are larger than that noise explains
     (model errors), as the PDG scale factor does.
     """
+    dtype = jax.dtypes.canonicalize_dtype(dtype)  # float64 only under jax_enable_x64 (else float32, no warning)
     means = np.asarray(acc_means, np.float64).reshape(-1, 3)
     cov_rep = require_coverage(means, source) if check else {}
     c0, r0 = axis_aligned_ellipsoid(means) if len(means) >= 6 else (np.zeros(3), np.full(3, g))

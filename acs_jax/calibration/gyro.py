@@ -36,6 +36,7 @@ __all__ = ["rate_table", "full_turns", "multipose_gyr", "integrate_rotation", "s
 
 def rate_table(true_rates, gyr_means, base: Calibration | None = None, dtype=jnp.float64) -> FitResult:
     """Rate-table fit from the mean reading of each section (K, 3) and its true rate (K, 3), rad/s."""
+    dtype = jax.dtypes.canonicalize_dtype(dtype)  # float64 only under jax_enable_x64 (else float32, no warning)
     M, b, sM, sb, r, cond = fit_affine(jnp.asarray(true_rates, dtype), jnp.asarray(gyr_means, dtype))
     base = Calibration.identity(dtype) if base is None else base.astype(dtype)
     res = jnp.ravel(r)
@@ -60,6 +61,7 @@ def full_turns(gyr, t, turn_sections, static_sections, angle_deg: float = 360.0,
 
     ``signs`` (3,) fixes each turn's direction (+1 right-handed about +axis); ``None`` infers it.
     """
+    dtype = jax.dtypes.canonicalize_dtype(dtype)  # float64 only under jax_enable_x64 (else float32, no warning)
     gyr = np.asarray(gyr, np.float64)
     t = np.asarray(t, np.float64)
     b, sb, sig = static_bias(gyr, static_sections)
@@ -162,6 +164,7 @@ def multipose_gyr(gyr, t, intervals, acc_calib: Calibration, acc_means, base: Ca
     noise; accelerometer calibration; their correlation is neglected), and each parameter
     reports the larger of the two standard deviations.
     """
+    dtype = jax.dtypes.canonicalize_dtype(dtype)  # float64 only under jax_enable_x64 (else float32, no warning)
     if len(intervals) < 3:
         raise CalibrationError(f"found {len(intervals)} static poses; the gyro fit without a rate table needs at least 3 "
                                "(better 20-40) poses joined by rotations about different axes")

@@ -14,6 +14,7 @@ measures how consistent the two sensors' frames are.
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -53,6 +54,7 @@ def _mag_residual(theta, args):
 def ellipsoid_fit(mag, field_norm: float | None = None, base: Calibration | None = None, dtype=jnp.float64,
                   solver=None, max_points: int = 512, source: str = "session") -> FitResult:
     """Hard-iron ``b_m`` and SPD soft-iron ``M_m`` from readings ``mag`` (N, 3) covering many orientations."""
+    dtype = jax.dtypes.canonicalize_dtype(dtype)  # float64 only under jax_enable_x64 (else float32, no warning)
     m = np.asarray(mag, np.float64)
     m = m[np.all(np.isfinite(m), axis=1)]
     if len(m) < 20:
@@ -79,8 +81,6 @@ def ellipsoid_fit(mag, field_norm: float | None = None, base: Calibration | None
     M = _chol_M(theta["l"])
     b = s * theta["b"] + jnp.asarray(c0, dtype)
     # std of M entries by first-order propagation through M = L Lᵀ (J of the map, diagonal part only)
-    import jax
-
     Jm = jax.jacfwd(lambda v: _chol_M(v).ravel())(theta["l"])
     sM = jnp.sqrt((Jm**2) @ (std["l"] ** 2)).reshape(3, 3)
     base = Calibration.identity(dtype) if base is None else base.astype(dtype)

@@ -12,6 +12,7 @@ axis jointly). Scale and bias are separable only when an axis sees at least two 
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -52,6 +53,7 @@ def fit_temperature(x, temp, segment, sensor: str = "acc", degree: int = 2, temp
                     fit_scale: bool | None = None, base: Calibration | None = None, dtype=jnp.float64,
                     solver=None) -> FitResult:
     """Fit ``{sensor}_temp_bias`` / ``{sensor}_temp_scale`` (sensor ``"acc"`` or ``"gyr"``) from (binned) static samples."""
+    dtype = jax.dtypes.canonicalize_dtype(dtype)  # float64 only under jax_enable_x64 (else float32, no warning)
     x = np.asarray(x, np.float64)
     temp = np.asarray(temp, np.float64)
     seg = np.asarray(segment, int)

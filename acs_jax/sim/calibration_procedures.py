@@ -70,14 +70,11 @@ def paper_calibration(errors, spec, key, *, seconds_per_face: float = 10.0, comp
     from acs_jax.sim.sensors import corrupt
 
     k1, k2 = jax.random.split(key)
-    # the fits in JAX's enabled precision (float64 only under jax_enable_x64; asking for it without
-    # would warn and truncate to float32 anyway)
-    fdt = jnp.float64 if jax.config.jax_enable_x64 else jnp.float32
     six = corrupt(errors, get_scenario("six_position").make(None, 0, sim_hz=spec.sim_rate_hz, hold_s=seconds_per_face), k1)
     names, infos, _, acc_means = section_means(six, "static")
     up = [i["up_body"] for i in infos]
     face_names = [("xyz"[int(np.argmax(np.abs(u)))] + ("_p" if max(u, key=abs) > 0 else "_a")) for u in up]
-    acc = six_position(acc_means, face_names, g=float(six.extras.get("gravity", 9.81)), source="simulated six-position test", dtype=fdt)
+    acc = six_position(acc_means, face_names, g=float(six.extras.get("gravity", 9.81)), source="simulated six-position test")
     # The paper turns at ±100 °/s; its z gyro (XV-3500CB) has a ±100 °/s range, so a unit whose
     # scale factor is above 1 would clip there and the fit could not see its z scale. The
     # table therefore turns at 90 % of the smallest gyro range (90 °/s for the NESL-ARS unit).
@@ -89,7 +86,7 @@ def paper_calibration(errors, spec, key, *, seconds_per_face: float = 10.0, comp
     # add the static sections as zero-rate points (they pin the bias)
     _, _, gyr_static, _ = section_means(table, "static")
     gyr = rate_table(np.concatenate([rates, np.zeros_like(gyr_static)]), np.concatenate([gyr_means, gyr_static]),
-                     base=acc.calibration, dtype=fdt)
+                     base=acc.calibration)
     cal = gyr.calibration
     if not (compass and errors.has_mag and table.mag is not None):
         return cal
