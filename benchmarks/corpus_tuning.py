@@ -93,8 +93,7 @@ def build_corpus(quick: bool, fine: bool = False):
         sims = [C.sim_part(50.0, val_seeds=(200,)), C.sim_part(100.0, val_seeds=(200,))]
         every = 4
     # BROAD as one group, or (fine) one group per type with at least two trials to split
-    broad = {"BROAD": b} if not fine else {f"BROAD-{t}": s for t in C.BROAD_TYPES
-                                           if len(s := [r for r in b if C.broad_type(r.name) == t]) >= 2}
+    broad = {"BROAD": b} if not fine else {f"BROAD-{t}": s for t, s in C.broad_by_type(b).items() if len(s) >= 2}
     groups = {g: [C.broad_part(recs, k, every=every, group=g) for k in (1, 3)] for g, recs in broad.items()}
     # Rasteiro's reference pre-aligned on VQF offline's 9D output (independent of our parameters)
     groups["Rasteiro"] = [C.rasteiro_part(ras, reference=lambda r: vqf_offline(r, True), every=every)]
@@ -135,13 +134,11 @@ def eval_trials(quick: bool, seeds: int, fine: bool = False):
         sim = [r for r, _ in G.sim_trials(False, seeds)]
     out = {"BROAD@286Hz": (b, False), "BROAD@48Hz": ([decimate(r, 6) for r in b], False)}
     if fine:
-        from acs_jax.tune.corpus import BROAD_TYPES, broad_type
+        from acs_jax.tune.corpus import broad_by_type
 
-        for t in BROAD_TYPES:
-            sub = [r for r in b if broad_type(r.name) == t]
-            if sub:
-                out[f"BROAD-{t}@286Hz"] = (sub, False)
-                out[f"BROAD-{t}@48Hz"] = ([decimate(r, 6) for r in sub], False)
+        for t, sub in broad_by_type(b).items():
+            out[f"BROAD-{t}@286Hz"] = (sub, False)
+            out[f"BROAD-{t}@48Hz"] = ([decimate(r, 6) for r in sub], False)
     out["Rasteiro slow"] = ([r for r, g in ras if g[0].endswith("/slow")], True)
     out["Rasteiro fast"] = ([r for r, g in ras if g[0].endswith("/fast")], True)
     for rate in sorted({round(r.sample_rate) for r in sim}):

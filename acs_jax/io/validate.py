@@ -17,10 +17,10 @@ its sample period ``T`` (here the median, over blocks of 32 steps, of the block'
 bursts and stalls average out inside a block, a rare long gap does not move the median), so
 when at least 5 % of the steps are shorter than 0.3 T and the longest is over 3 T, the stamps
 are the times the samples were *received* (a PC or radio link that buffers them), not the
-times they were taken. The filter integrates the gyro
-over each step, so a turn inside a burst is under-counted: measured on the Rasteiro fast runs
-(``benchmarks/RESULTS.md``, Generalisation, session 12), the gyro integrates 42–63° of a
-turn of at least 142° that arrives in one burst. Nothing is changed; the warning names the
+times they were taken. The filter integrates the gyro over each step, so a turn inside a
+burst is under-counted: measured on the Rasteiro fast runs (``benchmarks/RESULTS.md``,
+Generalisation, session 12), the gyro integrates 42–63° of a turn of at least 142° that
+arrives in one burst. Nothing is changed; the warning names the
 fractions so a user can go back to the sensor's own clock.
 
 Unit heuristics (all on the data already converted to SI by the loader):

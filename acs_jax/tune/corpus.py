@@ -51,7 +51,7 @@ import numpy as np
 
 from acs_jax.recording import Recording
 
-__all__ = ["CorpusPart", "TRAIN_SEEDS", "BROAD_TYPES", "broad_type", "broad_part", "broad_recordings", "rasteiro_recordings", "rasteiro_part",
+__all__ = ["CorpusPart", "TRAIN_SEEDS", "BROAD_TYPES", "broad_type", "broad_by_type", "broad_part", "broad_recordings", "rasteiro_recordings", "rasteiro_part",
            "sim_part", "training_parts", "align_reference", "split_sources", "source_of", "seg_len_for", "defaults_reference"]
 
 TRAIN_SEEDS = (100, 101)  # simulated training seeds; benchmarks/generalisation.py evaluates on 0, 1, 2
@@ -133,6 +133,12 @@ def broad_type(name: str) -> str:
     if "_undisturbed_" not in name:
         return "disturbed"
     return "rotation" if "rotation" in name else "translation"
+
+
+def broad_by_type(recs: Sequence[Recording]) -> dict[str, list[Recording]]:
+    """``{type: trials}`` in :data:`BROAD_TYPES` order (:func:`broad_type`), types without a trial left out."""
+    out = {t: [r for r in recs if broad_type(r.name) == t] for t in BROAD_TYPES}
+    return {t: v for t, v in out.items() if v}
 
 
 def broad_part(recs: Sequence[Recording], k: int = 1, max_seconds: float | None = None, chunk: int = 64,
