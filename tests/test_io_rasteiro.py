@@ -76,9 +76,12 @@ def test_units_axes_reference(unit):
     assert rec.extras["ref_lag_corr"] > 0.9
     # gyro scale against the reference (LSM9DS0's 1.12 rad/s per unit included)
     assert 0.9 < rec.extras["gyro_scale_fit"] < 1.1
-    # the first, all-zero sample is gone; the reference covers nearly everything
+    # the first, all-zero sample is gone; the reference covers nearly everything from where it
+    # starts (the rows before it: the backlog the link delivers first, sampled before the log began)
     assert rec.extras["rows_dropped"] == 1
-    assert rec.eval_mask.mean() > 0.95
+    first = np.argmax(rec.eval_mask)
+    assert rec.eval_mask[first:].mean() > 0.95 and rec.t[first] < 2.0
+    assert load_rasteiro(data_root() / SLOW / f"{unit}.mat", time_base="stamps").eval_mask.mean() > 0.95
     assert np.all(np.isfinite(rec.quat_ref[rec.eval_mask]))
 
 
@@ -97,7 +100,11 @@ def test_glitch_row_and_lag_helps():
     # shifting the reference by the estimated lag improves the gyro match (README: 130 ms on V_500 S3)
     no_lag = load_rasteiro(path, lag=0.0)
     assert _gyro_vs_ref(rec) < 0.85 * _gyro_vs_ref(no_lag)
-    assert -0.16 < rec.extras["ref_lag_s"] < -0.09
+    # on the receive times the lag takes the mean delivery delay too; on the steady sample
+    # clock (the default) it is the link's own lag, as on the files without bursts
+    stamps = load_rasteiro(path, time_base="stamps")
+    assert -0.16 < stamps.extras["ref_lag_s"] < -0.11
+    assert -0.10 < rec.extras["ref_lag_s"] < -0.06
 
 
 @needs_data(SLOW + "MPU6050RM3100.mat", D + "eV50p/Sequencia2/MPU6050RM3100.mat")
@@ -137,9 +144,17 @@ def test_every_raw_file_loads_clean():
         rec = load_rasteiro(f)
         assert np.all(np.isfinite(rec.gyr)) and np.all(np.isfinite(rec.mag))
         assert np.all(np.diff(rec.t) > 0)
-        assert rec.eval_mask.mean() > 0.9
+        # rows sampled before the reference starts (a backlog of up to 1.5 s that the link
+        # delivers at the start, now at their sample times) have no reference: masked
+        assert rec.eval_mask.mean() > 0.6
+        first = np.argmax(rec.eval_mask)
+        assert rec.eval_mask[first:].mean() > 0.9 and rec.t[first] < 2.0
         lags.append(rec.extras["ref_lag_s"])
-    assert -0.16 < min(lags) and max(lags) < -0.06
+        # the steady clock's period is a property of the unit, not of the file (the receive
+        # times' mean step ranges over 6.4-11.2 ms)
+        lo, hi = (0.0099, 0.0109) if f.stem == "LSM9DS0" else (0.0114, 0.0117)
+        assert lo < rec.extras["time_base"]["period_s"] < hi
+    assert -0.16 < min(lags) and max(lags) < -0.04
 
 
 def test_sphere_fit_recovers_offset():

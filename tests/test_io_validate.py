@@ -309,7 +309,7 @@ def test_steady_clocks_are_not_warned_about(case):
 def test_real_rasteiro_receive_times_are_warned_about_and_broad_is_not():
     from acs_jax.io.rasteiro import load_rasteiro
 
-    ras = load_rasteiro(data_root() / "rasteiro/DataSets/V1000/Sequencia3/MPU6050RM3100.mat")
+    ras = load_rasteiro(data_root() / "rasteiro/DataSets/V1000/Sequencia3/MPU6050RM3100.mat", time_base="stamps")
     assert any("time stamps arrive in bursts" in w for w in ras.extras.get("warnings", ()))
     broad = load_recording(data_root() / "broad/02_undisturbed_slow_rotation_B.hdf5")
     assert time_base_bursts(broad.t) is None

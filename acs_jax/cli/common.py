@@ -36,13 +36,18 @@ MAG_UNITS = ("uT", "gauss", "nT", "mT", "T", "au", "direction")
 
 
 def add_data_options(p: argparse.ArgumentParser) -> None:
-    """Options about the input data itself: magnetometer unit, time-stamp repair, gap limit."""
+    """Options about the input data itself: magnetometer unit, time-stamp repair and time base, gap limit."""
     p.add_argument("--mag-units", metavar="U", default=None, choices=MAG_UNITS,
                    help="unit of the magnetometer numbers, overriding the layout's: uT, gauss, nT, mT, T, or au "
                         "(alias direction) for direction-only / normalised data in arbitrary units")
     p.add_argument("--repair-timestamps", action="store_true",
                    help="drop samples whose time stamp repeats the previous one (e.g. millisecond rounding), with a "
                         "warning and a count, instead of refusing the file")
+    p.add_argument("--time-base", choices=("auto", "stamps", "steady"), default="auto",
+                   help="time stamps that arrive in bursts (receive times of a buffered serial or radio link: many "
+                        "steps far shorter than the sample period, then a stall) under-count the turns inside a "
+                        "burst. auto (default): re-time such stamps on a steady sample clock (acs_jax.io.retime), "
+                        "with a note; steady: always; stamps: use the stamps as they are")
     p.add_argument("--max-gap", metavar="SECONDS", type=float, default=None,
                    help="longest accepted step between time stamps (default: max(1 s, 50 x the median step)); "
                         "longer gaps are refused (see --on-gap)")
@@ -64,6 +69,7 @@ def load_input(path, args, *, validate: bool = True):
         kw["mag_units"] = args.mag_units
     if getattr(args, "repair_timestamps", False):
         kw["repair_timestamps"] = True
+    kw["time_base"] = getattr(args, "time_base", "auto") or "auto"
     rec = load_recording(path, getattr(args, "format", None), imu_topic=getattr(args, "imu_topic", None),
                          mag_topic=getattr(args, "mag_topic", None), validate=validate, **kw)
     for w in rec.extras.get("warnings", ()):

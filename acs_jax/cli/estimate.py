@@ -214,6 +214,8 @@ def main(args) -> int:
     use_mag = info.get("used_mag", use_mag)
     if not np.all(np.isfinite(q)):
         raise CLIError(f"{rec.source or rec.name}: the filter produced non-finite attitudes (check --params/--calib)")
+    if "t_stamps" in rec.extras:  # re-timed for the filter (--time-base): the rows keep the input's stamps
+        rec = rec.replace(t=np.asarray(rec.extras["t_stamps"], np.float64))
     if mcap_io is not None:
         mcap_io.write_estimate_mcap(args.input, out, rec, q, args.frame)
     else:

@@ -10,8 +10,15 @@ What :func:`load_rasteiro` does, in order:
 1. **Rows.** Channels are stored in rows (3×N); transposed to (N, 3). The first sample is
    all zeros in nearly every file: dropped when it is. Glitch rows (``MATLABtime`` reset
    to 0 mid-recording, NaN sensor values) are dropped. Time starts at 0 after that.
-   Time stamps are the PC's receive times, delivered in bursts (dt 2.4 ms … 0.29 s):
-   kept as they are (per-sample dt).
+   Time stamps are the PC's receive times, delivered in bursts (dt 2.4 ms … 0.29 s, stalls
+   up to 0.8 s): with ``time_base="steady"`` (default) the samples are re-timed on a steady
+   sample clock (:func:`acs_jax.io.retime.steady_clock`, ``extras["time_base"]``) before the
+   lag is estimated and the reference is taken at the sample times; ``"stamps"`` keeps
+   the receive times (``extras["t_stamps"]`` keeps them). On the steady clock the gyro
+   matches the robot better (the lag fit's rate-norm correlation: higher on 16 files, equal
+   within 0.005 on 41, lower on V_500 S3 LSM9DS0, 0.872 → 0.853; see :mod:`acs_jax.io.retime`).
+   Rows sampled before the reference starts (the backlog of up to 1.5 s delivered at the
+   start) have no reference and are masked.
 2. **Units.** Gyro: deg/s for the RM3100 units; the LSM9DS0's numbers match the robot at
    :data:`LSM9DS0_GYRO_SCALE` rad/s per unit (README, and re-measured by the regression of
    the lag-corrected reference rate on the gyro, ``extras["gyro_scale_fit"]``).
@@ -353,20 +360,30 @@ def _fit_mag(h: np.ndarray, model: str, source: str):
 
 
 def load_rasteiro(path: str | Path, unit: str | None = None, *, lag: float | str = "estimate",
-                  mag_calibration: str = "self", mag_model: str = "sphere", validate: bool = True) -> Recording:
+                  mag_calibration: str = "self", mag_model: str = "sphere", validate: bool = True,
+                  time_base: str = "steady") -> Recording:
     """One Rasteiro recording of a raw 9-axis unit as a :class:`Recording` (see the module docstring).
 
     ``lag``: ``"estimate"`` (per file, default), a number of seconds (reference taken at
     ``t + lag``) or 0 for none. ``mag_calibration``: ``"self"`` (fit on this file, falling back
     to the unit's ``Sequencia1`` file of the same speed folder when this one covers too few
-    directions) or ``"none"``. ``mag_model``: ``"sphere"`` or ``"ellipsoid"``.
+    directions) or ``"none"``. ``mag_model``: ``"sphere"`` or ``"ellipsoid"``. ``time_base``:
+    ``"steady"`` (default: re-timed on a steady sample clock) or ``"stamps"`` (receive times).
     """
+    if time_base not in ("steady", "stamps"):
+        raise ValueError(f"time_base must be 'steady' or 'stamps', got {time_base!r}")
     path = Path(path)
     if not path.exists():
         raise RecordingError(f"{path}: no such file")
     unit = _unit_of(path, unit)
     d = _raw(path, unit)
     t, g = d["t"], d["gyr"]
+    clock = None
+    if time_base == "steady":
+        from acs_jax.io.retime import steady_clock
+
+        clock = steady_clock(t)
+        t = clock.t  # sample times on the PC clock (the reference's): τ ≤ t
     if lag == "estimate":
         L, corr = estimate_ref_lag(t, g, d["t_ref"], d["q_ref"])
     else:
@@ -378,6 +395,11 @@ def load_rasteiro(path: str | Path, unit: str | None = None, *, lag: float | str
               "earth_frame": "ABB robot base (z up; x not magnetic north)",
               "speed": path.parent.parent.name if path.parent.name.startswith("Sequencia") else path.parent.name,
               "path_id": path.parent.name if path.parent.name.startswith("Sequencia") else "top-level"}
+    if clock is not None:
+        from acs_jax.io.retime import clock_info
+
+        extras["time_base"] = clock_info(clock)
+        extras["t_stamps"] = d["t"]  # the receive times, as read
     # gyro scale check: regress the reference rate on the gyro (lag-corrected)
     wr = ref_body_rate(t, q_ref)
     ok = np.all(np.isfinite(wr), axis=1) & (np.linalg.norm(g, axis=1) > 0.1)
@@ -403,7 +425,7 @@ def load_rasteiro(path: str | Path, unit: str | None = None, *, lag: float | str
         h = hc
     elif mag_calibration != "none":
         raise ValueError(f"mag_calibration must be 'self' or 'none', got {mag_calibration!r}")
-    rec = Recording(t=t, gyr=g, acc=d["acc"], mag=h, quat_ref=q_ref, eval_mask=mask, name=_name(path),
+    rec = Recording(t=t - t[0], gyr=g, acc=d["acc"], mag=h, quat_ref=q_ref, eval_mask=mask, name=_name(path),
                     frame="enu", source=str(path), extras=extras)
     if validate:
         from acs_jax.io.validate import validate as _validate

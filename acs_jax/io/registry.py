@@ -102,7 +102,7 @@ def resolve_format(path: str | Path, format: str | None = None) -> str:
 
 def load_recording(path: str | Path, format: str | None = None, *, imu_topic: str | None = None,
                    mag_topic: str | None = None, validate: bool = True, mag_units: str | None = None,
-                   repair_timestamps: bool = False) -> Recording:
+                   repair_timestamps: bool = False, time_base: str = "auto") -> Recording:
     """Load any supported recording as a :class:`Recording` (SI units), validated.
 
     ``format``: see the module docstring (None: by suffix / CSV header). ``imu_topic``,
@@ -112,7 +112,19 @@ def load_recording(path: str | Path, format: str | None = None, *, imu_topic: st
     data, rescaled to a nominal norm, :func:`acs_jax.io.validate.mag_to_ut`) or ``uT``.
     ``repair_timestamps``: drop samples whose time stamp repeats the previous one (a note
     goes to ``extras["warnings"]``) instead of refusing the file.
+    ``time_base``: ``"auto"`` (default) re-times stamps that arrive in bursts (receive times
+    of a buffered link) on a steady sample clock, ``"steady"`` always, ``"stamps"`` never
+    (:mod:`acs_jax.io.retime`; a note goes to ``extras["warnings"]``).
     """
+    from acs_jax.io.retime import TIME_BASES, apply_time_base
+
+    if time_base not in TIME_BASES:
+        raise ValueError(f"time_base must be one of {', '.join(TIME_BASES)}, got {time_base!r}")
+    rec = _load_recording(path, format, imu_topic, mag_topic, validate, mag_units, repair_timestamps, time_base)
+    return apply_time_base(rec, time_base) if validate else rec
+
+
+def _load_recording(path, format, imu_topic, mag_topic, validate, mag_units, repair_timestamps, time_base):
     from acs_jax.io.csv import load_csv
     from acs_jax.io.validate import mag_to_ut, mag_unit
     from acs_jax.io.validate import validate as _validate
@@ -149,7 +161,7 @@ def load_recording(path: str | Path, format: str | None = None, *, imu_topic: st
     if kind == "rasteiro":
         from acs_jax.io.rasteiro import load_rasteiro
 
-        rec = load_rasteiro(path, validate=False)
+        rec = load_rasteiro(path, validate=False, time_base="stamps" if time_base == "stamps" else "steady")
     elif kind == "broad":
         from acs_jax.io.broad import load_broad
 

@@ -20,8 +20,9 @@ are the times the samples were *received* (a PC or radio link that buffers them)
 times they were taken. The filter integrates the gyro over each step, so a turn inside a
 burst is under-counted: measured on the Rasteiro fast runs (``benchmarks/RESULTS.md``,
 Generalisation, session 12), the gyro integrates 42–63° of a turn of at least 142° that
-arrives in one burst. Nothing is changed; the warning names the
-fractions so a user can go back to the sensor's own clock.
+arrives in one burst. :func:`validate` changes nothing; the warning names the fractions.
+:func:`acs_jax.io.load_recording` (``time_base="auto"``, the command line's ``--time-base``)
+then re-times such stamps on a steady sample clock (:mod:`acs_jax.io.retime`).
 
 Unit heuristics (all on the data already converted to SI by the loader):
 
@@ -168,6 +169,7 @@ BURST_SHORT = 0.3  # a step under this fraction of the sample period is "bunched
 BURST_FRACTION = 0.05  # … in at least this fraction of the steps
 BURST_GAP = 3.0  # … and a longest step over this many sample periods
 BURST_BLOCK = 32  # steps per block of the period estimate
+BURST_WARNING = "time stamps arrive in bursts"  # the warning's words (acs_jax.io.retime drops it once it re-times)
 
 
 def time_base_bursts(t) -> dict | None:
@@ -190,11 +192,12 @@ def time_base_bursts(t) -> dict | None:
 def _check_time_base(rec, where):
     b = time_base_bursts(rec.t)
     if b is not None:
-        add_warning(rec, f"{where}: time stamps arrive in bursts ({100 * b['short_fraction']:.0f} % of the steps are under "
+        add_warning(rec, f"{where}: {BURST_WARNING} ({100 * b['short_fraction']:.0f} % of the steps are under "
                          f"{BURST_SHORT:g} x the mean sample period of {1e3 * b['period_s']:.1f} ms, the longest is "
                          f"{1e3 * b['max_s']:.0f} ms): they look like receive times, not sample times; the gyro is "
                          "integrated over each step, so a turn inside a burst is under-counted. Use the sensor's own "
-                         "time stamps if the log has them")
+                         "time stamps if the log has them, or --time-base steady (the default 'auto' re-times such "
+                         "stamps on a steady sample clock: acs_jax.io.retime)")
 
 
 def _check_acc(rec, where, declared):

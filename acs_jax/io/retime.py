@@ -1,0 +1,170 @@
+"""Sample times from bursty receive times: a steady sensor clock (``--time-base steady``).
+
+A sensor that samples at a steady period ``T`` and hands its samples to a PC (a serial or
+radio link that buffers them) is logged at the *receive* times
+
+    t_i = τ_i + d_i,   d_i ≥ 0,   τ_{i+1} − τ_i = T   (k T where k − 1 samples were lost)
+
+with ``τ_i`` the sample times and ``d_i`` the delivery delays. After a stall the buffered
+samples arrive in a burst, a few ms apart: the filter integrates the gyro over each time
+step, so a turn that arrives in a burst is under-counted (the Rasteiro fast runs: 42–63° of
+a turn of at least 142°, ``benchmarks/RESULTS.md``). :func:`acs_jax.io.validate.time_base_bursts`
+says when a log looks like this; :func:`steady_clock` estimates ``τ`` from ``t``:
+
+1. **Period.** Over blocks of ``period_block_s`` of receive time the lower support line of the points
+   ``(i, t_i)``, the line under every point that minimises ``Σ_i (t_i − a − b i)`` (the
+   total delay: an LP whose optimum is the edge of the lower convex hull that spans the
+   block's mean index), has slope ``b = T`` wherever some samples of the block's start and
+   end arrived without delay. ``T̂`` is the median of the blocks' slopes (a block with a lost
+   sample or a rising delay has a larger slope; while most blocks hold none, the median is
+   not moved: measured on a synthetic 100 Hz stream, ``T̂`` is within 0.02 % of ``T`` with 1 %
+   of the samples lost, but 2.7 % too long with 3 % lost).
+2. **Times.** Sample ``i`` cannot have been taken later than any later sample's receive
+   time less the periods between them, ``τ_i ≤ t_j − (j − i) T`` for ``j ≥ i`` (a lost sample
+   in between only loosens the bound), so
+
+       τ̂_i = min_{i ≤ j ≤ i + M} (t_j − (j − i) T̂),   M = window_s / T̂
+
+   which is exact as soon as a sample within the window arrived without delay (``window_s``
+   must exceed the longest stall; stalls of the Rasteiro logs reach 0.8 s). ``τ̂_i ≤ t_i``.
+3. **Order.** Where rows arrive faster than ``1/T̂`` over a whole window (rows repeated by
+   the logger, a rate change), ``τ̂`` can step back; it is made strictly increasing with a
+   least step of ``T̂/4``: ``τ̂_i ← max_{j ≤ i} (τ̂_j + (i − j) T̂/4)``.
+
+Evidence on real data (``tests/test_io_retime.py``, :mod:`acs_jax.io.rasteiro`): on the 58
+Rasteiro files the estimated period is nearly the same for every file of a unit (10.02–10.78 ms
+LSM9DS0, 11.49–11.64 ms RM3100 units; 49 of the 58 within 0.2 % of the unit’s median), although
+the receive times' mean step ranges over 6.4–11.2 ms. The gyro matches the robot's reference (an independent measurement) better: the
+correlation of the rate norms (:func:`acs_jax.io.rasteiro.estimate_ref_lag`) is higher by
+more than 0.005 on 16 files, within 0.005 on 41 and lower on one (V_500 S3 LSM9DS0, 0.872
+→ 0.853); on the ``Sequencia3`` files, whose first turn arrives in a burst, it goes from
+0.85–0.99 to 0.96–0.99 but for that one. The stamps' delays reach 1.5 s: the link delivers a
+backlog of the samples taken before the log began, 2.5 ms apart.
+
+A clean stream (steady stamps with jitter) is not bursty and is left alone by the command
+line's ``--time-base auto``; :func:`steady_clock` itself would move it by at most the jitter.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+__all__ = ["SteadyClock", "steady_clock", "steady_period", "support_slope", "retime", "apply_time_base", "clock_info",
+           "TIME_BASES", "WINDOW_S", "PERIOD_BLOCK_S"]
+
+WINDOW_S = 2.0  # s, forward window of the sample-time bound (longer than the longest stall)
+PERIOD_BLOCK_S = 1.0  # s, blocks of the period estimate (short: most blocks hold no lost sample)
+MIN_STEP = 0.25  # least step of the result, in periods
+TIME_BASES = ("auto", "stamps", "steady")
+
+
+@dataclass(frozen=True)
+class SteadyClock:
+    """:func:`steady_clock`'s result: sample times ``t`` (s), the period ``period_s`` and the
+    receive delays ``delay`` (s, ``t_in − t``; ≥ 0 but where step 3 moved a time)."""
+
+    t: np.ndarray
+    period_s: float
+    delay: np.ndarray
+
+
+def _lower_hull(y: np.ndarray) -> np.ndarray:
+    """Indices of the lower convex hull of the points ``(i, y_i)`` (monotone chain)."""
+    h: list[int] = []
+    for k in range(len(y)):
+        while len(h) >= 2:
+            i, j = h[-2], h[-1]
+            # drop j when it lies on or above the chord i→k
+            if (y[j] - y[i]) * (k - i) >= (y[k] - y[i]) * (j - i):
+                h.pop()
+            else:
+                break
+        h.append(k)
+    return np.asarray(h)
+
+
+def support_slope(t: np.ndarray) -> float:
+    """Slope (s per sample) of the lower support line of ``(i, t_i)`` at the mean index."""
+    y = np.asarray(t, np.float64) - float(t[0])
+    h = _lower_hull(y)
+    e = int(np.clip(np.searchsorted(h, 0.5 * (len(y) - 1)), 1, len(h) - 1))
+    a, b = h[e - 1], h[e]
+    return float((y[b] - y[a]) / (b - a))
+
+
+def steady_period(t: np.ndarray, block_s: float = PERIOD_BLOCK_S) -> float:
+    """``T̂`` (s): the median of the blocks' support slopes (module docstring, step 1)."""
+    t = np.asarray(t, np.float64)
+    mean = (t[-1] - t[0]) / (len(t) - 1)
+    # blocks of receive time, not of rows: a backlog delivered in a burst (many rows in little
+    # time) fills few blocks, so it cannot outvote the rest of the file
+    edges = np.searchsorted(t, t[0] + block_s * np.arange(1, int((t[-1] - t[0]) / block_s) + 1))
+    bounds = np.unique(np.concatenate([[0], edges, [len(t)]]))
+    slopes = [support_slope(t[a:b]) for a, b in zip(bounds[:-1], bounds[1:]) if b - a >= 8]
+    slopes = [s for s in slopes if s > 0]
+    return float(np.median(slopes)) if slopes else float(mean)
+
+
+def steady_clock(t, window_s: float = WINDOW_S, period_block_s: float = PERIOD_BLOCK_S) -> SteadyClock:
+    """Sample times of a steadily sampled stream from its receive times ``t`` (s, increasing);
+    see the module docstring. Needs at least 3 samples."""
+    t = np.asarray(t, np.float64)
+    if t.ndim != 1 or t.size < 3:
+        raise ValueError(f"steady_clock needs a 1-D array of at least 3 time stamps, got shape {t.shape}")
+    if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+        raise ValueError("steady_clock needs finite, strictly increasing time stamps")
+    if not window_s > 0 or not period_block_s > 0:
+        raise ValueError(f"window_s and period_block_s must be > 0, got {window_s}, {period_block_s}")
+    T = steady_period(t, period_block_s)
+    n = t.size
+    m = max(int(round(window_s / T)), 1)
+    idx = np.arange(n, dtype=np.float64)
+    x = np.concatenate([t - idx * T, np.full(m, np.inf)])
+    fwd = np.lib.stride_tricks.sliding_window_view(x, m + 1).min(axis=1)  # min over j in [i, i + m]
+    tau = fwd + idx * T
+    eps = MIN_STEP * T
+    tau = np.maximum.accumulate(tau - idx * eps) + idx * eps
+    return SteadyClock(t=tau, period_s=T, delay=t - tau)
+
+
+def clock_info(c: SteadyClock, window_s: float = WINDOW_S) -> dict:
+    """What ``extras["time_base"]`` records of a re-timing."""
+    return {"method": "steady", "period_s": c.period_s, "delay_mean_s": float(np.mean(c.delay)),
+            "delay_max_s": float(np.max(c.delay)), "window_s": float(window_s)}
+
+
+def apply_time_base(rec, time_base: str = "auto"):
+    """``rec`` as ``time_base`` asks: ``"stamps"`` as it is, ``"steady"`` re-timed
+    (:func:`retime`), ``"auto"`` re-timed when its stamps arrive in bursts
+    (:func:`acs_jax.io.validate.time_base_bursts`). A recording its loader already re-timed
+    (``extras["time_base"]``) is returned as it is."""
+    from acs_jax.io.validate import time_base_bursts
+
+    if time_base not in TIME_BASES:
+        raise ValueError(f"time_base must be one of {', '.join(TIME_BASES)}, got {time_base!r}")
+    if time_base == "stamps" or "time_base" in rec.extras or rec.n < 3:
+        return rec
+    if time_base == "steady" or time_base_bursts(rec.t) is not None:
+        return retime(rec)
+    return rec
+
+
+def retime(rec, window_s: float = WINDOW_S):
+    """``rec`` on its steady clock (:func:`steady_clock`): the rows keep their data, the time
+    stamps become sample times (starting where the first did), ``extras["t_stamps"]`` keeps
+    the stamps as read (``acs-jax estimate`` writes its rows at them), ``extras["time_base"]``
+    says what was done and ``extras["warnings"]`` gets a line a user sees."""
+    from acs_jax.io.validate import BURST_WARNING, add_warning
+
+    c = steady_clock(rec.t, window_s)
+    t = c.t - c.t[0] + float(rec.t[0])
+    info = clock_info(c, window_s)
+    kept = [w for w in rec.extras.get("warnings", ()) if BURST_WARNING not in w]  # answered by the re-timing
+    out = replace(rec, t=t, extras={**rec.extras, "time_base": info, "warnings": kept,
+                                    "t_stamps": np.asarray(rec.t, np.float64)})
+    add_warning(out, f"{rec.source or rec.name}: re-timed on a steady sample clock of {1e3 * c.period_s:.2f} ms "
+                     f"({1.0 / c.period_s:.1f} Hz; receive delays mean {1e3 * info['delay_mean_s']:.0f} ms, max "
+                     f"{1e3 * info['delay_max_s']:.0f} ms); --time-base stamps keeps the stamps as they are")
+    return out

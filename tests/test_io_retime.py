@@ -1,0 +1,144 @@
+"""Re-timing bursty receive times on a steady sample clock (:mod:`acs_jax.io.retime`).
+
+Against known answers: a synthetic sensor clock with lost samples, random delivery delays
+and stalls delivered in bursts; a clean clock left alone; the lower support line of points
+with known delay-free ends. On real data (skips without ``$ACS_JAX_DATA/rasteiro``): on the
+steady clock the gyro agrees better with the ABB robot's reference, an independent
+measurement of the same motion.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import data_root, needs_data
+
+from acs_jax.io.retime import apply_time_base, retime, steady_clock, support_slope
+from acs_jax.io.validate import time_base_bursts
+from acs_jax.recording import Recording
+
+
+def _bursty(seed=0, n=6000, T=0.01, lost=0.01, stalls=5, stall_s=0.5):
+    """(receive times, true sample times) of a 1/T sensor: exponential delays (4 ms), ``lost``
+    of the samples missing, and ``stalls`` stalls whose samples arrive 2.5 ms apart at the end."""
+    rng = np.random.default_rng(seed)
+    tau = np.cumsum(np.where(rng.random(n) < lost, 2 * T, T))
+    tau -= tau[0]
+    t = tau + rng.exponential(0.004, n)
+    k = int(stall_s / T)
+    for s0 in rng.integers(100, n - 2 * k, stalls):
+        t[s0:s0 + k] = tau[s0 + k] + np.arange(k) * 0.0025
+    return np.maximum.accumulate(t) + np.arange(n) * 1e-7, tau
+
+
+def test_support_slope_of_points_with_delay_free_ends():
+    rng = np.random.default_rng(3)
+    i = np.arange(500)
+    t = 2.0 + 0.0123 * i + np.r_[0.0, rng.exponential(0.01, 498), 0.0]  # delays ≥ 0, none at the ends
+    assert support_slope(t) == pytest.approx(0.0123, rel=1e-12)
+
+
+def test_steady_clock_recovers_the_sample_times_of_a_bursty_stream():
+    t, tau = _bursty()
+    assert time_base_bursts(t) is not None  # what --time-base auto acts on
+    c = steady_clock(t)
+    err = c.t - tau
+    err -= np.median(err)  # the clocks' offset is arbitrary
+    assert np.abs((t - t[0]) - tau).max() > 0.4  # the stamps: off by a stall
+    assert np.abs(err).max() < 2.5 * 0.01  # the steady clock: within 2.5 periods everywhere
+    assert np.percentile(np.abs(err), 90) < 0.01
+    assert c.period_s == pytest.approx(0.01, rel=1e-3)  # most 1 s blocks hold no lost sample
+    assert np.all(np.diff(c.t) > 0) and np.all(c.delay >= -1e-12)
+    # the gyro angle a burst under-counts on the stamps is counted on the steady clock:
+    w = np.ones_like(t)  # 1 rad/s, all along
+    for clock, tol in ((t, None), (c.t, 0.01)):
+        dt = np.diff(clock)
+        ang = np.sum(w[1:] * dt)
+        assert (tol is None) or abs(ang - (tau[-1] - tau[0])) < tol * (tau[-1] - tau[0])
+
+
+def test_clean_clock_is_kept_and_fast_rows_stay_ordered():
+    t = 5.0 + np.arange(3000) * 0.004
+    np.testing.assert_allclose(steady_clock(t).t, t, atol=1e-9)
+    # rows that come faster than the period over whole windows (a logger repeating samples):
+    # still strictly increasing, at least a quarter period apart
+    t2 = np.r_[np.arange(1000) * 0.01, 10.0 + np.arange(1000) * 0.004, 14.0 + np.arange(1000) * 0.01]
+    c = steady_clock(t2)
+    assert np.all(np.diff(c.t) >= 0.25 * c.period_s - 1e-12)
+
+
+def test_bad_time_stamps_are_refused():
+    with pytest.raises(ValueError, match="strictly increasing"):
+        steady_clock([0.0, 0.1, 0.1, 0.2])
+    with pytest.raises(ValueError, match="at least 3"):
+        steady_clock([0.0, 0.1])
+    with pytest.raises(ValueError, match="finite"):
+        steady_clock([0.0, np.nan, 0.2])
+
+
+def _rec(t):
+    n = len(t)
+    z = np.zeros((n, 3))
+    acc = np.tile([0.0, 0.0, 9.81], (n, 1))
+    return Recording(t=np.asarray(t), gyr=z, acc=acc, name="x", extras={"warnings": ["x: time stamps arrive in bursts (…)"]})
+
+
+def test_time_base_choices():
+    t, _ = _bursty(n=3000)
+    rec = _rec(t)
+    auto = apply_time_base(rec, "auto")
+    assert auto.extras["time_base"]["method"] == "steady"
+    (w,) = auto.extras["warnings"]  # the burst warning is answered and replaced by the note
+    assert "re-timed on a steady sample clock of 10" in w
+    assert apply_time_base(rec, "stamps") is rec
+    assert apply_time_base(auto, "steady") is auto  # already re-timed: not twice
+    clean = Recording(t=np.arange(3000) * 0.01 + np.random.default_rng(0).uniform(0, 0.003, 3000),
+                      gyr=np.zeros((3000, 3)), acc=rec.acc, name="c")
+    assert apply_time_base(clean, "auto") is clean  # jittery but not bursty: left alone
+    assert "time_base" in apply_time_base(clean, "steady").extras
+    with pytest.raises(ValueError, match="time_base"):
+        apply_time_base(rec, "uniform")
+    assert retime(rec).t[0] == rec.t[0]
+
+
+def test_load_recording_and_the_command_line_take_the_option(tmp_path, capsys):
+    from acs_jax.cli.main import main
+    from acs_jax.io import load_recording
+    from acs_jax.io.registry import save_recording
+
+    t, _ = _bursty(n=3000)
+    rng = np.random.default_rng(1)
+    n = len(t)
+    rec = Recording(t=t, gyr=rng.normal(0, 0.01, (n, 3)), acc=np.tile([0.0, 0.0, 9.81], (n, 1)) + rng.normal(0, 0.05, (n, 3)),
+                    name="b")
+    f = tmp_path / "bursty.csv"
+    save_recording(rec, f)
+    assert "time_base" in load_recording(f).extras
+    assert "time_base" not in load_recording(f, time_base="stamps").extras
+    out = tmp_path / "out.csv"
+    assert main(["estimate", str(f), "--no-mag", "--backend", "jax", "--out", str(out)]) in (0, None)
+    assert "re-timed on a steady sample clock" in capsys.readouterr().err
+    rows = np.loadtxt(out, delimiter=",", skiprows=1)
+    np.testing.assert_allclose(rows[:, 0], t, rtol=0, atol=1e-6)  # the output keeps the input's stamps
+    with pytest.raises(SystemExit):
+        main(["estimate", "--help"])
+    assert "--time-base" in capsys.readouterr().out
+
+
+S3 = ["V_300", "V_500", "V_800", "V1000", "V1500"]
+
+
+@needs_data("rasteiro/DataSets")
+@pytest.mark.parametrize("speed", S3)
+def test_rasteiro_gyro_matches_the_robot_better_on_the_steady_clock(speed):
+    """The first turn of Sequencia3 arrives in a burst: on the receive times the gyro's rate
+    norm correlates 0.85-0.96 with the robot's (MPU6500), on the steady clock 0.965-0.99."""
+    from acs_jax.io.rasteiro import load_rasteiro
+
+    f = data_root() / f"rasteiro/DataSets/{speed}/Sequencia3/MPU6500RM3100.mat"
+    stamps = load_rasteiro(f, time_base="stamps")
+    steady = load_rasteiro(f)
+    r0, r1 = stamps.extras["ref_lag_corr"], steady.extras["ref_lag_corr"]
+    assert r1 > 0.96 and r1 > r0 + 0.03
+    assert steady.extras["time_base"]["method"] == "steady"
+    assert not any("arrive in bursts" in w for w in steady.extras.get("warnings", ()))
