@@ -612,7 +612,7 @@ def _as_array(name: str, a, n: int | None, width: int | None):
 
 
 def estimate(gyr, acc, mag=None, *, rate_hz: float | None = None, t=None, params=None, frame: str = "enu",
-             config=None, calib=None, backend: str = "auto", temp=None) -> Estimate:
+             config=None, calib=None, backend: str = "auto", temp=None, time_base: str = "auto") -> Estimate:
     """Attitude of one recording from NumPy arrays, in SI units.
 
     ``gyr`` (N, 3) rad/s, ``acc`` (N, 3) m/s², ``mag`` (N, 3) µT or None (6-axis: roll and
@@ -622,7 +622,10 @@ def estimate(gyr, acc, mag=None, *, rate_hz: float | None = None, t=None, params
     :class:`~acs_jax.filter.FilterParams`; ``config`` a :class:`~acs_jax.filter.FilterConfig`
     overriding the file's; ``calib`` a TOML file with ``[calibration]`` or a
     :class:`~acs_jax.calibration.model.Calibration`. ``frame``: ``"enu"`` or ``"ned"``.
-    ``backend``: ``"auto"``, ``"c"`` or ``"jax"`` (module docstring).
+    ``backend``: ``"auto"``, ``"c"`` or ``"jax"`` (module docstring). ``time_base`` (with
+    ``t``): ``"auto"`` re-times stamps that arrive in bursts (receive times of a buffered
+    link) on a steady sample clock for the filter, ``"steady"`` always, ``"stamps"`` never
+    (:mod:`acs_jax.io.retime`; a note goes to stderr); ``Estimate.t`` stays ``t``.
 
     NaN/Inf, empty input or time stamps that do not increase raise
     :class:`acs_jax.recording.RecordingError` (a ``ValueError``) naming the array and row,
@@ -649,6 +652,12 @@ def estimate(gyr, acc, mag=None, *, rate_hz: float | None = None, t=None, params
     rec = Recording(t=tt, gyr=g, acc=a, mag=m, temp=tp, name="input")
     # the loaders' checks: empty, non-finite (array, column, row), time stamps; the units are the caller's
     rec = validate(rec, source="acs_jax.estimate", check_units=False, rows=np.arange(n), row_label="row")
+    if t is not None:
+        from acs_jax.io.retime import apply_time_base
+
+        rec = apply_time_base(rec, time_base)
+        for w in rec.extras.get("warnings", ()):
+            print(f"warning: {w}", file=sys.stderr)
     src = FilterSource(params, config, calib)
     q, used, b = filter_quaternions(src, g, a, m, tp, rec.dt, use_mag=m is not None, backend=backend,
                                     notes=lambda s: print(s, file=sys.stderr))

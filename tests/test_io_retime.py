@@ -18,7 +18,7 @@ from acs_jax.io.validate import time_base_bursts
 from acs_jax.recording import Recording
 
 
-def _bursty(seed=0, n=6000, T=0.01, lost=0.01, stalls=5, stall_s=0.5):
+def _bursty(seed=0, n=6000, T=0.01, lost=0.01, stalls=5, stall_s=0.5, return_starts=False):
     """(receive times, true sample times) of a 1/T sensor: exponential delays (4 ms), ``lost``
     of the samples missing, and ``stalls`` stalls whose samples arrive 2.5 ms apart at the end."""
     rng = np.random.default_rng(seed)
@@ -26,8 +26,11 @@ def _bursty(seed=0, n=6000, T=0.01, lost=0.01, stalls=5, stall_s=0.5):
     tau -= tau[0]
     t = tau + rng.exponential(0.004, n)
     k = int(stall_s / T)
-    for s0 in rng.integers(100, n - 2 * k, stalls):
+    starts = np.sort(rng.choice(np.arange(100, n - 2 * k, 2 * k), stalls, replace=False))
+    for s0 in starts:
         t[s0:s0 + k] = tau[s0 + k] + np.arange(k) * 0.0025
+    if return_starts:
+        return np.maximum.accumulate(t) + np.arange(n) * 1e-7, tau, starts
     return np.maximum.accumulate(t) + np.arange(n) * 1e-7, tau
 
 
@@ -142,3 +145,28 @@ def test_rasteiro_gyro_matches_the_robot_better_on_the_steady_clock(speed):
     assert r1 > 0.96 and r1 > r0 + 0.03
     assert steady.extras["time_base"]["method"] == "steady"
     assert not any("arrive in bursts" in w for w in steady.extras.get("warnings", ()))
+
+
+def test_api_estimate_counts_a_turn_that_arrives_in_a_burst(capsys):
+    """A 6-axis unit that turns about z by 0.3 rad (1 rad/s for 0.3 s) inside each of five
+    stalls of its link: the samples of the turn arrive in a burst 2.5 ms apart. The yaw
+    change is the turned angle on the steady clock (``time_base="auto"``, the default) and a
+    quarter of it on the stamps."""
+    import acs_jax
+
+    t, tau, starts = _bursty(seed=2, n=3000, lost=0.0, return_starts=True)
+    n = len(t)
+    gyr = np.zeros((n, 3))
+    for s0 in starts:
+        gyr[s0 + 10:s0 + 40, 2] = 1.0
+    acc = np.tile([0.0, 0.0, 9.81], (n, 1))
+    turned = np.degrees(0.3 * len(starts))
+    yaw = {}
+    for tb in ("auto", "stamps"):
+        res = acs_jax.estimate(gyr, acc, t=t, backend="jax", time_base=tb)
+        y = np.degrees(np.unwrap(np.radians(res.rpy_deg[:, 2])))
+        yaw[tb] = y[-1] - y[0]
+        np.testing.assert_array_equal(res.t, t)
+    assert "re-timed on a steady sample clock" in capsys.readouterr().err
+    assert abs(yaw["auto"] - turned) < 0.03 * turned
+    assert yaw["stamps"] < 0.4 * turned
