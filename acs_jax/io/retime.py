@@ -26,7 +26,13 @@ says when a log looks like this; :func:`steady_clock` estimates ``τ`` from ``t`
        τ̂_i = min_{i ≤ j ≤ i + M} (t_j − (j − i) T̂),   M = window_s / T̂
 
    which is exact as soon as a sample within the window arrived without delay (``window_s``
-   must exceed the longest stall; stalls of the Rasteiro logs reach 0.8 s). ``τ̂_i ≤ t_i``.
+   must exceed the longest stall; stalls of the Rasteiro logs reach 0.8 s mid-run). A period
+   error ``ε`` costs up to ``ε · window_s``, so the window is not made longer than it needs:
+   the backlog of up to 3.8 s of samples that every Rasteiro log starts with (delivered
+   2.5 ms apart, the sensor at rest) is only partly spread and keeps steps of ``T̂/4`` for up to
+   1.1 s; doubling the window until no burst is left spreads it, but on the LSM9DS0 files,
+   whose ``T̂`` is up to 7 % off (lost samples), it moved the gyro away from the robot
+   (V_500 S1: correlation 0.974 → 0.968 with the 8 s that file needed). ``τ̂_i ≤ t_i``.
 3. **Order.** Where rows arrive faster than ``1/T̂`` over a whole window (rows repeated by
    the logger, a rate change), ``τ̂`` can step back; it is made strictly increasing with a
    least step of ``T̂/4``: ``τ̂_i ← max_{j ≤ i} (τ̂_j + (i − j) T̂/4)``.

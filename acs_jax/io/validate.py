@@ -190,6 +190,8 @@ def time_base_bursts(t) -> dict | None:
 
 
 def _check_time_base(rec, where):
+    if "time_base" in rec.extras:  # already re-timed on a steady clock (acs_jax.io.retime)
+        return
     b = time_base_bursts(rec.t)
     if b is not None:
         add_warning(rec, f"{where}: {BURST_WARNING} ({100 * b['short_fraction']:.0f} % of the steps are under "
