@@ -30,8 +30,11 @@ of the descent was better than the defaults on every training part's inner valid
 was never worse), and one 6D fold of five moved (BROAD-translation held out: 0.01° worse there)
 (``benchmarks/RESULTS.md`` → Corpus tuning). The session-7…11 runs used ``--groups dataset --reduce mean``
 (moved, and worse on held-out BROAD and sim).
+Session 13 adds ``--margin 1`` (default): a step counts only if every training part gains by more than one
+standard error of its change over its own inner-validation recordings (the one-standard-error rule,
+:mod:`acs_jax.tune.multi`); ``--margin 0`` is the session-12 selection.
 
-    python benchmarks/corpus_tuning.py [--quick] [--modes 9d,6d] [--groups fine|dataset] [--reduce worst|mean] [--steps N] [--json OUT]
+    python benchmarks/corpus_tuning.py [--quick] [--modes 9d,6d] [--groups fine|dataset] [--reduce worst|mean] [--margin Z] [--steps N] [--json OUT]
 
 Writes ``benchmarks/results/corpus_tuning.json``, the LOGO-tuned files
 ``benchmarks/results/corpus_logo/<group>[_6d].toml`` and the candidates
@@ -198,7 +201,8 @@ def fit(groups, held: str | None, use_mag: bool, args, parts_cache: dict):
     from acs_jax.filter.files import load_filter
 
     start = load_filter(None, use_mag=use_mag)[0]  # the mode's shipped defaults (6D: configs/default_6d.toml)
-    tr = CorpusTrainer(start, free, parts, spec, s, relative=True, reduce=args.reduce, temperature=args.temperature)
+    tr = CorpusTrainer(start, free, parts, spec, s, relative=True, reduce=args.reduce, temperature=args.temperature,
+                       margin=args.margin if args.reduce == "worst" else 0.0)
     res = tr.fit(log=log)
     return tr, res
 
@@ -249,6 +253,10 @@ def main(argv=None):
                          "worst inner-validation change, so a set worse than the defaults on any training part's "
                          "validation is never kept; 'mean' the mean of the relative changes, selected on the mean")
     ap.add_argument("--temperature", type=float, default=0.02, help="--reduce worst: temperature of the smooth maximum")
+    ap.add_argument("--margin", type=float, default=1.0,
+                    help="--reduce worst: a step is kept only if every training part's inner-validation change plus "
+                         "this many of its standard errors (over the part's recordings) is below the defaults' "
+                         "(default 1: the one-standard-error rule; 0: none, the session-12 runs)")
     ap.add_argument("--seeds", type=int, default=3, help="benchmark sim seeds to evaluate on (0 … N−1)")
     ap.add_argument("--groups", choices=("dataset", "fine"), default="fine",
                     help="what a fold holds out: 'fine' (default) BROAD split by group type (BROAD-rotation, "
@@ -331,7 +339,7 @@ def main(argv=None):
                 "platform": platform.platform(),
                 "command": "python benchmarks/corpus_tuning.py " + " ".join(argv if argv is not None else sys.argv[1:]),
                 "settings": {"steps": args.steps, "eval_every": args.eval_every, "patience": args.patience,
-                             "lr": args.lr, "lr_final": 0.1, "prior_weight": args.prior_weight, "reduce": args.reduce, "temperature": args.temperature,
+                             "lr": args.lr, "lr_final": 0.1, "prior_weight": args.prior_weight, "reduce": args.reduce, "temperature": args.temperature, "margin": args.margin if args.reduce == "worst" else 0.0,
                              "groups": args.groups, "free_9d": list(FREE_9D), "free_6d": list(FREE_6D)},
                 "seconds": seconds, "markdown": md})
     write_json(json_path, out)

@@ -175,6 +175,39 @@ def test_worst_part_selection_never_keeps_a_set_worse_on_any_part(two_parts):
     assert any(h["sel"] > 1.0 for h in res.history[1:]) or res.best_step > 0  # the run explored
 
 
+def test_margin_adds_each_parts_standard_error_over_its_recordings(x64):
+    """``margin = z``: the selection value is max_p (rel_p + z SE_p), SE_p the ratio estimator's
+    standard error over part p's validation recordings, computed here independently; θ₀ scores 1."""
+    from acs_jax.tune.train import recording_values
+
+    a = _part(50.0, (0,), "A", val_seeds=(5, 7))
+    b = _part(100.0, (2,), "B", val_seeds=(6, 8, 9))
+    parts = [_pd(a, 1.0, jnp.float64), _pd(b, 3.0, jnp.float64)]
+    s = TrainSettings(chunk=CHUNK, steps=2, eval_every=1, patience=10)
+    tr = CorpusTrainer(FilterParams.default(jnp.float64), FREE, parts, SPEC, s, relative=True, reduce="worst",
+                       temperature=0.05, margin=1.5)
+    rows0, _ = tr.evaluate(tr.theta0())
+    tr.set_scales(rows0)
+    assert tr._selection(rows0)[0] == pytest.approx(1.0, rel=1e-12)  # no change, no spread
+    theta = tr.theta0()
+    theta["filter"]["gyr_noise"] = theta["filter"]["gyr_noise"] + 0.3
+    rows, _ = tr.evaluate(theta)
+    want = []
+    for r, r0 in zip(rows, rows0):
+        s1, s0 = recording_values(r[2], SPEC), recording_values(r0[2], SPEC)
+        rel = s1.mean() / s0.mean()
+        k = len(s1)
+        se = np.std(s1 - rel * s0, ddof=1) / np.sqrt(k) / s0.mean()
+        assert k in (2, 3) and se > 1e-6  # a spread to add
+        want.append(rel + 1.5 * se)
+    assert tr._selection(rows)[0] == pytest.approx(max(want), rel=1e-9)
+    no_margin = _worst_trainer(parts)
+    no_margin.set_scales(rows0)
+    assert tr._selection(rows)[0] >= no_margin._selection(rows)[0]
+    with pytest.raises(ValueError, match="margin"):
+        CorpusTrainer(FilterParams.default(jnp.float64), FREE, parts, SPEC, s, relative=True, reduce="mean", margin=1.0)
+
+
 def test_held_out_group_never_enters_training(two_parts, x64):
     a, b, _ = two_parts
     c = _part(50.0, (7,), "C", val_seeds=(8,))

@@ -24,6 +24,16 @@ mean of the parts' validation losses (parts without validation recordings count 
 training loss only if no part has validation); the best θ by it is kept, and training stops
 after ``patience`` evaluations without improvement (early stopping on validation).
 
+With ``reduce="worst"`` the selection value is the *worst* part's relative validation change
+``max_p rel_p`` (θ₀ scores 1), and with ``margin = z > 0`` each part's change counts ``z``
+standard errors worse, ``max_p (rel_p + z SE_p)``, ``SE_p`` the standard error of the ratio
+``rel_p = mean_k s_k / mean_k s0_k`` over the part's K validation recordings
+(``std(s_k − rel_p s0_k) / (√K mean s0_k)``). A step is then kept only if every part gains
+by more than its own recording-to-recording noise: with ``z = 1`` the one-standard-error
+rule of model selection (Breiman et al. 1984; Hastie, Tibshirani & Friedman, *The Elements
+of Statistical Learning*, §7.10), which prefers the simpler model, here the prior, unless the
+evidence is clear.
+
 Each part is held by an ordinary :class:`~acs_jax.tune.train.Trainer` (its batches, windows,
 warm starts and exact evaluation are reused as they are); only the step differs.
 """
@@ -45,7 +55,7 @@ from acs_jax.tune.free import FreeSet
 from acs_jax.tune.losses import LossSpec
 from acs_jax.tune.objective import make_data
 from acs_jax.tune.segments import advance_starts, segment_loss
-from acs_jax.tune.train import Trainer, TrainResult, TrainSettings, _optimizer, prior_penalty
+from acs_jax.tune.train import Trainer, TrainResult, TrainSettings, _optimizer, prior_penalty, recording_values
 
 __all__ = ["PartData", "CorpusTrainer", "part_data"]
 
@@ -104,14 +114,18 @@ class CorpusTrainer:
     from its :class:`PartData`."""
 
     def __init__(self, params, free: FreeSet, parts: Sequence[PartData], spec: LossSpec, settings: TrainSettings,
-                 relative: bool = False, reduce: str = "mean", temperature: float = 0.02):
+                 relative: bool = False, reduce: str = "mean", temperature: float = 0.02, margin: float = 0.0):
         if reduce not in ("mean", "worst"):
             raise ValueError(f"reduce must be 'mean' or 'worst', got {reduce!r}")
         if reduce == "worst" and not relative:
             raise ValueError("reduce='worst' compares relative changes: give relative=True")
         if not temperature > 0:
             raise ValueError(f"temperature must be > 0, got {temperature}")
-        self.reduce, self.temperature = reduce, float(temperature)
+        if not margin >= 0:
+            raise ValueError(f"margin must be >= 0 (standard errors), got {margin}")
+        if margin and reduce != "worst":
+            raise ValueError("margin applies to reduce='worst' (the worst part's change plus its standard error)")
+        self.reduce, self.temperature, self.margin = reduce, float(temperature), float(margin)
         if not parts:
             raise ValueError("no parts to tune on")
         self.base_params, self.free, self.spec, self.s = params, free, spec, settings
@@ -200,6 +214,8 @@ class CorpusTrainer:
         if self.spec.reduce == "rmse":  # Trainer.evaluate reports degrees; the step's loss is in radians
             self.scale = np.deg2rad(self.scale)
         self.val_scale = np.array([max(float(r[3]), 1e-12) if r[3] is not None else 1.0 for r in rows])
+        # each validation recording's value at θ₀ (the margin's standard error)
+        self.val_rec0 = [None if r[2] is None else recording_values(r[2], self.spec) for r in rows]
 
     def _selection(self, rows) -> tuple[float, float, float | None]:
         """(selection value, weighted train figure, weighted val figure) of an evaluation."""
@@ -218,7 +234,24 @@ class CorpusTrainer:
             va = None
         if self.reduce == "worst":  # the part that gained least: θ₀ scores 1, a set worse on any part > 1
             sel = float(max(rel))
+            if self.margin and any(has_val):
+                sel = float(max(x + self.margin * se for x, se in zip(rel, self._standard_errors(rows, rel))))
         return sel, tr, va
+
+    def _standard_errors(self, rows, rel) -> list[float]:
+        """Per part with validation, the standard error of its relative change ``rel_p`` =
+        ``mean(s_k) / mean(s0_k)`` over its K validation recordings (ratio estimator):
+        ``std(s_k − rel_p s0_k) / (√K mean(s0_k))``; 0 for K < 2 and at θ₀ (s = s0)."""
+        out = []
+        vals = [(r, s0) for r, s0 in zip(rows, getattr(self, "val_rec0", [None] * len(rows))) if r[2] is not None]
+        for (r, s0), x in zip(vals, rel):
+            k = len(r[2])
+            if s0 is None or k < 2:
+                out.append(0.0)
+                continue
+            d = recording_values(r[2], self.spec) - x * s0
+            out.append(float(np.std(d, ddof=1) / (np.sqrt(k) * max(float(np.mean(s0)), 1e-12))))
+        return out
 
     # ------------------------------------------------------------------ loop
     def fit(self, log=None) -> TrainResult:
@@ -254,10 +287,14 @@ class CorpusTrainer:
     def _record(self, step, theta, rows, loss, best, history, log):
         sel, tr, va = self._selection(rows)
         p = self.params_of(theta)
+        rel_max = None
+        if self.reduce == "worst" and any(r[2] is not None for r in rows):
+            rel_max = float(max(r[3] / v for r, v in zip(rows, self.val_scale) if r[3] is not None))
         history.append({
-            "step": step, "loss": loss, "sel": sel, "train": tr, "val": va,
+            "step": step, "loss": loss, "sel": sel, "sel_no_margin": rel_max, "train": tr, "val": va,
             "parts": {pt.name: {"train_rmse": [float(x) for x in r[0].mean(0)],
-                                "val_rmse": None if r[2] is None else [float(x) for x in r[2].mean(0)]}
+                                "val_rmse": None if r[2] is None else [float(x) for x in r[2].mean(0)],
+                "val_rmse_recordings": None if r[2] is None else [[float(x) for x in row] for row in r[2]]}
                       for pt, r in zip(self.parts, rows)},
             "params": {n: float(np.asarray(p.value(n))) for n in self.free.filter}})
         if log is not None:

@@ -32,7 +32,7 @@ from acs_jax.tune.losses import LossSpec
 from acs_jax.tune.objective import TuneData
 from acs_jax.tune.segments import advance_starts, boundary_states, make_segments, segment_loss
 
-__all__ = ["TrainSettings", "TrainResult", "Trainer", "rmse_from_sums"]
+__all__ = ["TrainSettings", "TrainResult", "Trainer", "rmse_from_sums", "recording_values"]
 
 
 @dataclass(frozen=True)
@@ -126,6 +126,17 @@ def _anon(d: TuneData) -> TuneData:
     return TuneData(d.inputs, d.q_ref, d.mask, d.has_ref)
 
 
+def recording_values(r, spec: LossSpec) -> np.ndarray:
+    """Each recording's selection value from its RMSE ``r`` (deg, (R, 3): total, heading,
+    inclination): the spec's weighted mean of the RMSEs (``reduce="rmse"``) or weighted sum
+    of the squared errors in rad² (else). Their mean is the selection value of a set."""
+    r = np.asarray(r, np.float64)
+    w = np.array([spec.w_total, spec.w_heading, spec.w_inclination])
+    if spec.reduce == "rmse":
+        return (r * w).sum(1) / max(w.sum(), 1e-12)
+    return (np.deg2rad(r) ** 2 * w).sum(1)
+
+
 class Trainer:
     """Fit ``free`` entries of ``(params, calib)`` on ``train`` (validated on ``val``)."""
 
@@ -177,13 +188,7 @@ class Trainer:
         """Exact per-recording RMSE (deg, (R, 3)), the loss value used for selection, starts."""
         starts, sq, n = self._exact(theta, data)
         r = rmse_from_sums(sq, n)
-        sp = self.spec
-        w = np.array([sp.w_total, sp.w_heading, sp.w_inclination])
-        if sp.reduce == "rmse":
-            sel = float(np.mean((r * w).sum(1) / max(w.sum(), 1e-12)))
-        else:
-            sel = float(np.mean((np.deg2rad(r) ** 2 * w).sum(1)))
-        return r, sel, starts
+        return r, float(np.mean(recording_values(r, self.spec))), starts
 
     # ------------------------------------------------------------------ checkpoints
     def save_checkpoint(self, path, step, theta, opt_state, starts, best, history):
