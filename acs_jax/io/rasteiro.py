@@ -398,8 +398,11 @@ def load_rasteiro(path: str | Path, unit: str | None = None, *, lag: float | str
     if clock is not None:
         from acs_jax.io.retime import clock_info
 
+        from acs_jax.io.retime import retime_note
+
         extras["time_base"] = clock_info(clock)
         extras["t_stamps"] = d["t"]  # the receive times, as read
+        extras["warnings"] = [retime_note(str(path), extras["time_base"])]
     # gyro scale check: regress the reference rate on the gyro (lag-corrected)
     wr = ref_body_rate(t, q_ref)
     ok = np.all(np.isfinite(wr), axis=1) & (np.linalg.norm(g, axis=1) > 0.1)

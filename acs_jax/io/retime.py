@@ -57,7 +57,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-__all__ = ["SteadyClock", "steady_clock", "steady_period", "support_slope", "retime", "apply_time_base", "clock_info",
+__all__ = ["SteadyClock", "steady_clock", "steady_period", "support_slope", "retime", "apply_time_base", "clock_info", "retime_note",
            "TIME_BASES", "WINDOW_S", "PERIOD_BLOCK_S"]
 
 WINDOW_S = 2.0  # s, forward window of the sample-time bound (longer than the longest stall)
@@ -170,7 +170,12 @@ def retime(rec, window_s: float = WINDOW_S):
     kept = [w for w in rec.extras.get("warnings", ()) if BURST_WARNING not in w]  # answered by the re-timing
     out = replace(rec, t=t, extras={**rec.extras, "time_base": info, "warnings": kept,
                                     "t_stamps": np.asarray(rec.t, np.float64)})
-    add_warning(out, f"{rec.source or rec.name}: re-timed on a steady sample clock of {1e3 * c.period_s:.2f} ms "
-                     f"({1.0 / c.period_s:.1f} Hz; receive delays mean {1e3 * info['delay_mean_s']:.0f} ms, max "
-                     f"{1e3 * info['delay_max_s']:.0f} ms); --time-base stamps keeps the stamps as they are")
+    add_warning(out, retime_note(rec.source or rec.name, info))
     return out
+
+
+def retime_note(where: str, info: dict) -> str:
+    """The line a user sees about a re-timing (``info``: :func:`clock_info`)."""
+    return (f"{where}: re-timed on a steady sample clock of {1e3 * info['period_s']:.2f} ms "
+            f"({1.0 / info['period_s']:.1f} Hz; receive delays mean {1e3 * info['delay_mean_s']:.0f} ms, max "
+            f"{1e3 * info['delay_max_s']:.0f} ms); --time-base stamps keeps the stamps as they are")
