@@ -202,7 +202,7 @@ def fit(groups, held: str | None, use_mag: bool, args, parts_cache: dict):
 
     start = load_filter(None, use_mag=use_mag)[0]  # the mode's shipped defaults (6D: configs/default_6d.toml)
     tr = CorpusTrainer(start, free, parts, spec, s, relative=True, reduce=args.reduce, temperature=args.temperature,
-                       margin=args.margin if args.reduce == "worst" else 0.0)
+                       margin=args.margin)
     res = tr.fit(log=log)
     return tr, res
 
@@ -267,6 +267,8 @@ def main(argv=None):
     ap.add_argument("--out-dir", default=None, help="LOGO files (default benchmarks/results/corpus_logo)")
     ap.add_argument("--candidate-dir", default=None, help="candidate files (default configs/)")
     args = ap.parse_args(argv)
+    if args.reduce != "worst":
+        args.margin = 0.0  # the margin is a rule of the worst-part selection
     args.steps = args.steps if args.steps is not None else (2 if args.quick else 30)
     args.eval_every = args.eval_every if args.eval_every is not None else (1 if args.quick else 10)
     tmp = Path(tempfile.mkdtemp(prefix="corpus_tuning_")) if args.quick else None
@@ -339,7 +341,7 @@ def main(argv=None):
                 "platform": platform.platform(),
                 "command": "python benchmarks/corpus_tuning.py " + " ".join(argv if argv is not None else sys.argv[1:]),
                 "settings": {"steps": args.steps, "eval_every": args.eval_every, "patience": args.patience,
-                             "lr": args.lr, "lr_final": 0.1, "prior_weight": args.prior_weight, "reduce": args.reduce, "temperature": args.temperature, "margin": args.margin if args.reduce == "worst" else 0.0,
+                             "lr": args.lr, "lr_final": 0.1, "prior_weight": args.prior_weight, "reduce": args.reduce, "temperature": args.temperature, "margin": args.margin,
                              "groups": args.groups, "free_9d": list(FREE_9D), "free_6d": list(FREE_6D)},
                 "seconds": seconds, "markdown": md})
     write_json(json_path, out)

@@ -43,7 +43,9 @@ def add_data_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--repair-timestamps", action="store_true",
                    help="drop samples whose time stamp repeats the previous one (e.g. millisecond rounding), with a "
                         "warning and a count, instead of refusing the file")
-    p.add_argument("--time-base", choices=("auto", "stamps", "steady"), default="auto",
+    from acs_jax.io.retime import TIME_BASES
+
+    p.add_argument("--time-base", choices=TIME_BASES, default="auto",
                    help="time stamps that arrive in bursts (receive times of a buffered serial or radio link: many "
                         "steps far shorter than the sample period, then a stall) under-count the turns inside a "
                         "burst. auto (default): re-time such stamps on a steady sample clock (acs_jax.io.retime), "

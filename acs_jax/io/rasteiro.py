@@ -17,8 +17,8 @@ What :func:`load_rasteiro` does, in order:
    the receive times (``extras["t_stamps"]`` keeps them). On the steady clock the gyro
    matches the robot better (the lag fit's rate-norm correlation: higher on 16 files, equal
    within 0.005 on 41, lower on V_500 S3 LSM9DS0, 0.872 → 0.853; see :mod:`acs_jax.io.retime`).
-   Rows sampled before the reference starts (the backlog of up to 1.5 s delivered at the
-   start) have no reference and are masked.
+   Rows sampled before the reference starts (the start-up backlog, up to 3.8 s of samples
+   the link delivers first) have no reference and are masked.
 2. **Units.** Gyro: deg/s for the RM3100 units; the LSM9DS0's numbers match the robot at
    :data:`LSM9DS0_GYRO_SCALE` rad/s per unit (README, and re-measured by the regression of
    the lag-corrected reference rate on the gyro, ``extras["gyro_scale_fit"]``).
@@ -396,12 +396,9 @@ def load_rasteiro(path: str | Path, unit: str | None = None, *, lag: float | str
               "speed": path.parent.parent.name if path.parent.name.startswith("Sequencia") else path.parent.name,
               "path_id": path.parent.name if path.parent.name.startswith("Sequencia") else "top-level"}
     if clock is not None:
-        from acs_jax.io.retime import clock_info
+        from acs_jax.io.retime import clock_extras, retime_note
 
-        from acs_jax.io.retime import retime_note
-
-        extras["time_base"] = clock_info(clock)
-        extras["t_stamps"] = d["t"]  # the receive times, as read
+        extras.update(clock_extras(clock, d["t"]))  # t_stamps: the receive times, as read
         extras["warnings"] = [retime_note(str(path), extras["time_base"])]
     # gyro scale check: regress the reference rate on the gyro (lag-corrected)
     wr = ref_body_rate(t, q_ref)

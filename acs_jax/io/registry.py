@@ -116,10 +116,9 @@ def load_recording(path: str | Path, format: str | None = None, *, imu_topic: st
     of a buffered link) on a steady sample clock, ``"steady"`` always, ``"stamps"`` never
     (:mod:`acs_jax.io.retime`; a note goes to ``extras["warnings"]``).
     """
-    from acs_jax.io.retime import TIME_BASES, apply_time_base
+    from acs_jax.io.retime import apply_time_base, check_time_base
 
-    if time_base not in TIME_BASES:
-        raise ValueError(f"time_base must be one of {', '.join(TIME_BASES)}, got {time_base!r}")
+    check_time_base(time_base)  # before the loading
     rec = _load_recording(path, format, imu_topic, mag_topic, validate, mag_units, repair_timestamps, time_base)
     return apply_time_base(rec, time_base) if validate else rec
 

@@ -57,7 +57,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-__all__ = ["SteadyClock", "steady_clock", "steady_period", "support_slope", "retime", "apply_time_base", "clock_info", "retime_note",
+__all__ = ["SteadyClock", "steady_clock", "steady_period", "support_slope", "retime", "apply_time_base", "check_time_base", "clock_extras", "retime_note",
            "TIME_BASES", "WINDOW_S", "PERIOD_BLOCK_S"]
 
 WINDOW_S = 2.0  # s, forward window of the sample-time bound (longer than the longest stall)
@@ -69,11 +69,13 @@ TIME_BASES = ("auto", "stamps", "steady")
 @dataclass(frozen=True)
 class SteadyClock:
     """:func:`steady_clock`'s result: sample times ``t`` (s), the period ``period_s`` and the
-    receive delays ``delay`` (s, ``t_in − t``; ≥ 0 but where step 3 moved a time)."""
+    receive delays ``delay`` (s, ``t_in − t``; ≥ 0 but where step 3 moved a time), and the
+    forward window ``window_s`` it used."""
 
     t: np.ndarray
     period_s: float
     delay: np.ndarray
+    window_s: float
 
 
 def _lower_hull(y: np.ndarray) -> np.ndarray:
@@ -132,13 +134,22 @@ def steady_clock(t, window_s: float = WINDOW_S, period_block_s: float = PERIOD_B
     tau = fwd + idx * T
     eps = MIN_STEP * T
     tau = np.maximum.accumulate(tau - idx * eps) + idx * eps
-    return SteadyClock(t=tau, period_s=T, delay=t - tau)
+    return SteadyClock(t=tau, period_s=T, delay=t - tau, window_s=float(window_s))
 
 
-def clock_info(c: SteadyClock, window_s: float = WINDOW_S) -> dict:
-    """What ``extras["time_base"]`` records of a re-timing."""
-    return {"method": "steady", "period_s": c.period_s, "delay_mean_s": float(np.mean(c.delay)),
-            "delay_max_s": float(np.max(c.delay)), "window_s": float(window_s)}
+def check_time_base(time_base: str) -> str:
+    """``time_base`` if it is one of :data:`TIME_BASES`, else a ValueError naming them."""
+    if time_base not in TIME_BASES:
+        raise ValueError(f"time_base must be one of {', '.join(TIME_BASES)}, got {time_base!r}")
+    return time_base
+
+
+def clock_extras(c: SteadyClock, stamps) -> dict:
+    """What a re-timed recording's ``extras`` record: ``time_base`` (the method, period,
+    delays and window) and ``t_stamps`` (the stamps as read)."""
+    info = {"method": "steady", "period_s": c.period_s, "delay_mean_s": float(np.mean(c.delay)),
+            "delay_max_s": float(np.max(c.delay)), "window_s": c.window_s}
+    return {"time_base": info, "t_stamps": np.asarray(stamps, np.float64)}
 
 
 def apply_time_base(rec, time_base: str = "auto"):
@@ -148,9 +159,7 @@ def apply_time_base(rec, time_base: str = "auto"):
     (``extras["time_base"]``) is returned as it is."""
     from acs_jax.io.validate import time_base_bursts
 
-    if time_base not in TIME_BASES:
-        raise ValueError(f"time_base must be one of {', '.join(TIME_BASES)}, got {time_base!r}")
-    if time_base == "stamps" or "time_base" in rec.extras or rec.n < 3:
+    if check_time_base(time_base) == "stamps" or "time_base" in rec.extras or rec.n < 3:
         return rec
     if time_base == "steady" or time_base_bursts(rec.t) is not None:
         return retime(rec)
@@ -166,16 +175,15 @@ def retime(rec, window_s: float = WINDOW_S):
 
     c = steady_clock(rec.t, window_s)
     t = c.t - c.t[0] + float(rec.t[0])
-    info = clock_info(c, window_s)
+    new = clock_extras(c, rec.t)
     kept = [w for w in rec.extras.get("warnings", ()) if BURST_WARNING not in w]  # answered by the re-timing
-    out = replace(rec, t=t, extras={**rec.extras, "time_base": info, "warnings": kept,
-                                    "t_stamps": np.asarray(rec.t, np.float64)})
-    add_warning(out, retime_note(rec.source or rec.name, info))
+    out = replace(rec, t=t, extras={**rec.extras, **new, "warnings": kept})
+    add_warning(out, retime_note(rec.source or rec.name, new["time_base"]))
     return out
 
 
 def retime_note(where: str, info: dict) -> str:
-    """The line a user sees about a re-timing (``info``: :func:`clock_info`)."""
+    """The line a user sees about a re-timing (``info``: :func:`clock_extras`'s ``time_base``)."""
     return (f"{where}: re-timed on a steady sample clock of {1e3 * info['period_s']:.2f} ms "
             f"({1.0 / info['period_s']:.1f} Hz; receive delays mean {1e3 * info['delay_mean_s']:.0f} ms, max "
             f"{1e3 * info['delay_max_s']:.0f} ms); --time-base stamps keeps the stamps as they are")

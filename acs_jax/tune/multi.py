@@ -144,6 +144,7 @@ class CorpusTrainer:
         self.relative = bool(relative)
         self.scale = np.ones(len(self.parts))
         self.val_scale = np.ones(len(self.parts))
+        self.val_rec0 = [None] * len(self.parts)  # each validation recording's value at θ₀ (set_scales)
         self.comp = self.trainers[0].comp
         self._opt_args = (settings.lr, settings.clip, settings.lr_final, settings.steps)
         self.opt = _optimizer(*self._opt_args)
@@ -217,8 +218,10 @@ class CorpusTrainer:
         # each validation recording's value at θ₀ (the margin's standard error)
         self.val_rec0 = [None if r[2] is None else recording_values(r[2], self.spec) for r in rows]
 
-    def _selection(self, rows) -> tuple[float, float, float | None]:
-        """(selection value, weighted train figure, weighted val figure) of an evaluation."""
+    def _selection(self, rows) -> tuple[float, float, float | None, float | None]:
+        """(selection value, weighted train figure, weighted val figure, the worst part's
+        validation change without the margin (None unless ``reduce="worst"`` with validation))
+        of an evaluation."""
         c = self.comp
         tr = float(sum(w * r[0][:, c].mean() for w, r in zip(self.weights, rows)))
         has_val = [r[2] is not None for r in rows]
@@ -232,18 +235,21 @@ class CorpusTrainer:
             rel = [r[1] / v for r, v in zip(rows, self.scale)]
             sel = float(sum(w * x for w, x in zip(self.weights, rel)))
             va = None
+        worst = None
         if self.reduce == "worst":  # the part that gained least: θ₀ scores 1, a set worse on any part > 1
             sel = float(max(rel))
-            if self.margin and any(has_val):
-                sel = float(max(x + self.margin * se for x, se in zip(rel, self._standard_errors(rows, rel))))
-        return sel, tr, va
+            if any(has_val):
+                worst = sel
+                if self.margin:
+                    sel = float(max(x + self.margin * se for x, se in zip(rel, self._standard_errors(rows, rel))))
+        return sel, tr, va, worst
 
     def _standard_errors(self, rows, rel) -> list[float]:
         """Per part with validation, the standard error of its relative change ``rel_p`` =
         ``mean(s_k) / mean(s0_k)`` over its K validation recordings (ratio estimator):
         ``std(s_k − rel_p s0_k) / (√K mean(s0_k))``; 0 for K < 2 and at θ₀ (s = s0)."""
         out = []
-        vals = [(r, s0) for r, s0 in zip(rows, getattr(self, "val_rec0", [None] * len(rows))) if r[2] is not None]
+        vals = [(r, s0) for r, s0 in zip(rows, self.val_rec0) if r[2] is not None]
         for (r, s0), x in zip(vals, rel):
             k = len(r[2])
             if s0 is None or k < 2:
@@ -285,13 +291,10 @@ class CorpusTrainer:
                            steps_done=step, stopped_early=stopped, seconds=time.time() - t0)
 
     def _record(self, step, theta, rows, loss, best, history, log):
-        sel, tr, va = self._selection(rows)
+        sel, tr, va, worst = self._selection(rows)
         p = self.params_of(theta)
-        rel_max = None
-        if self.reduce == "worst" and any(r[2] is not None for r in rows):
-            rel_max = float(max(r[3] / v for r, v in zip(rows, self.val_scale) if r[3] is not None))
         history.append({
-            "step": step, "loss": loss, "sel": sel, "sel_no_margin": rel_max, "train": tr, "val": va,
+            "step": step, "loss": loss, "sel": sel, "sel_no_margin": worst, "train": tr, "val": va,
             "parts": {pt.name: {"train_rmse": [float(x) for x in r[0].mean(0)],
                                 "val_rmse": None if r[2] is None else [float(x) for x in r[2].mean(0)],
                 "val_rmse_recordings": None if r[2] is None else [[float(x) for x in row] for row in r[2]]}
