@@ -139,7 +139,7 @@ def test_registry_detects_and_refuses_orientation_units():
 def test_every_raw_file_loads_clean():
     files = rasteiro_files(data_root() / "rasteiro")
     assert len(files) == 58
-    lags = []
+    lags, runs = [], {}
     for f in files:
         rec = load_rasteiro(f)
         assert np.all(np.isfinite(rec.gyr)) and np.all(np.isfinite(rec.mag))
@@ -150,11 +150,17 @@ def test_every_raw_file_loads_clean():
         first = np.argmax(rec.eval_mask)
         assert rec.eval_mask[first:].mean() > 0.9 and rec.t[first] < 2.0
         lags.append(rec.extras["ref_lag_s"])
+        runs.setdefault(f.parent, []).append(rec.extras["ref_lag_s"])
         # the steady clock's period is a property of the unit, not of the file (the receive
-        # times' mean step ranges over 6.4-11.2 ms)
-        lo, hi = (0.0099, 0.0109) if f.stem == "LSM9DS0" else (0.0114, 0.0117)
-        assert lo < rec.extras["time_base"]["period_s"] < hi
-    assert -0.16 < min(lags) and max(lags) < -0.04
+        # times' mean step ranges over 6.4-11.2 ms): within 0.5 % of the unit's (10.02 ms
+        # LSM9DS0, 11.56 ms RM3100 units), also on the LSM9DS0 files that lose up to 10 % of
+        # their samples (the median of the blocks' slopes alone was up to 7 % long there)
+        lo, hi = (0.00997, 0.01008) if f.stem == "LSM9DS0" else (0.01148, 0.01162)
+        assert lo < rec.extras["time_base"]["period_s"] < hi, f
+    # the reference lag is the link's own (-0.06 ... -0.105 s), and the units of one run agree
+    # on it within 25 ms (with the blocks' median alone: 33 ms, and lags to -0.049 s)
+    assert -0.11 < min(lags) and max(lags) < -0.055
+    assert max(max(v) - min(v) for v in runs.values()) < 0.025
 
 
 def test_sphere_fit_recovers_offset():

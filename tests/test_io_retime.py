@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from conftest import data_root, needs_data
 
-from acs_jax.io.retime import apply_time_base, retime, steady_clock, support_slope
+from acs_jax.io.retime import apply_time_base, block_hulls, retime, steady_clock, steady_period, support_slope
 from acs_jax.io.validate import time_base_bursts
 from acs_jax.recording import Recording
 
@@ -58,6 +58,55 @@ def test_steady_clock_recovers_the_sample_times_of_a_bursty_stream():
         dt = np.diff(clock)
         ang = np.sum(w[1:] * dt)
         assert (tol is None) or abs(ang - (tau[-1] - tau[0])) < tol * (tau[-1] - tau[0])
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_period_counts_lost_samples(seed):
+    # 10 % of the samples lost: most 1 s blocks hold several, so the median of the blocks'
+    # support slopes (step 1a) is ~10 % long; counting the lost samples of every hull edge
+    # (step 1b) recovers the period, and with it the sample times
+    t, tau = _bursty(seed=seed, lost=0.10)
+    assert np.median(block_hulls(t)[0]) > 1.05 * 0.01
+    assert steady_period(t) == pytest.approx(0.01, rel=2e-3)
+    err = np.abs(steady_clock(t).t - tau)
+    err = np.abs(err - np.median(err))
+    # 90 % of the sample times within a third of a period (on the blocks' median: ~4 periods);
+    # inside a stall the lost samples between a row and the next delay-free one cannot be
+    # seen from receive times (no sample counter): there a few periods
+    assert np.percentile(err, 50) < 0.1 * 0.01 and np.percentile(err, 90) < 0.01
+    assert err.max() < 15 * 0.01
+
+
+def _packets(seed=0, n=6000, T=0.0115, lost=0.005, sizes=(7, 8)):
+    """(receive times, sample times) of a link that delivers 7 or 8 samples at a time, when
+    the last of them is taken plus an exponential delay (2 ms), 2.5 ms apart."""
+    rng = np.random.default_rng(seed)
+    tau = np.cumsum(np.where(rng.random(n) < lost, 2 * T, T))
+    tau -= tau[0]
+    t = np.empty(n)
+    i = 0
+    while i < n:
+        j = min(i + int(rng.choice(sizes)), n)
+        t[i:j] = tau[j - 1] + rng.exponential(0.002) + np.arange(j - i) * 0.0025
+        i = j
+    return np.maximum.accumulate(t) + np.arange(n) * 1e-7, tau
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_period_of_a_packetised_link_is_not_an_alias(seed):
+    # edges between the first rows of packets are 7 or 8 samples long: a period 7/8 or 8/9 of
+    # the true one explains them too, with a lost sample per packet; the loss prior refuses it
+    t, tau = _packets(seed)
+    assert steady_period(t) == pytest.approx(0.0115, rel=1e-3)
+    err = steady_clock(t).t - tau
+    err = np.abs(err - np.median(err))
+    assert np.percentile(err, 90) < 0.5 * 0.0115 and err.max() < 2.0 * 0.0115
+
+
+def test_period_of_a_clean_clock_and_of_a_long_one():
+    rng = np.random.default_rng(4)
+    t = 3.0 + np.arange(20000) * 0.002 + rng.uniform(0.0, 2e-4, 20000)  # 500 Hz, 0.2 ms jitter
+    assert steady_period(t) == pytest.approx(0.002, rel=2e-4)
 
 
 def test_clean_clock_is_kept_and_fast_rows_stay_ordered():

@@ -11,14 +11,30 @@ step, so a turn that arrives in a burst is under-counted (the Rasteiro fast runs
 a turn of at least 142°, ``benchmarks/RESULTS.md``). :func:`acs_jax.io.validate.time_base_bursts`
 says when a log looks like this; :func:`steady_clock` estimates ``τ`` from ``t``:
 
-1. **Period.** Over blocks of ``period_block_s`` of receive time the lower support line of the points
-   ``(i, t_i)``, the line under every point that minimises ``Σ_i (t_i − a − b i)`` (the
-   total delay: an LP whose optimum is the edge of the lower convex hull that spans the
-   block's mean index), has slope ``b = T`` wherever some samples of the block's start and
-   end arrived without delay. ``T̂`` is the median of the blocks' slopes (a block with a lost
-   sample or a rising delay has a larger slope; while most blocks hold none, the median is
-   not moved: measured on a synthetic 100 Hz stream, ``T̂`` is within 0.02 % of ``T`` with 1 %
-   of the samples lost, but 2.7 % too long with 3 % lost).
+1. **Period.**
+   a. Over blocks of ``period_block_s`` of receive time the lower support line of the points
+      ``(i, t_i)``, the line under every point that minimises ``Σ_i (t_i − a − b i)`` (the
+      total delay: an LP whose optimum is the edge of the lower convex hull that spans the
+      block's mean index), has slope ``b = T`` wherever some samples of the block's start and
+      end arrived without delay. ``T₀`` is the median of the blocks' slopes. A block with a
+      lost sample has a slope ``T (1 + k/n)``, so ``T₀`` is too long once most blocks hold one:
+      2.7 % with 3 % of the samples lost, 7 % on the lossiest Rasteiro LSM9DS0 files.
+   b. So the period is fitted to the lost-sample counts. Every edge of every block's lower
+      hull joins two rows that arrived with less delay than those between them, ``Δi`` rows
+      and ``Δt`` seconds apart: ``Δt ≈ (Δi + k) T`` with ``k ≥ 0`` samples lost in between.
+      ``T̂`` minimises over ``T ∈ [0.7, 1.05] T₀`` (a log grid, steps of 2·10⁻⁵)
+
+          Σ_edges min(C, min_{k ≥ 0} [(Δt/T − Δi − k)² / 2σ² + λ k])
+
+      with ``σ = 0.1`` periods (the endpoints' own delays), ``λ = 3`` (the cost of a lost sample,
+      a prior of e⁻³ ≈ 5 %: a shorter period that explains every edge by more lost samples, a
+      packetised link's alias ``T n/(n + 1)``, costs more) and ``C = 4.5`` (an edge that no count
+      explains within 3σ, a delayed endpoint, costs the same for every ``T``); then, with each
+      edge's count ``k``, ``T̂ = Σ Δt / Σ (Δi + k)`` over the edges within 3σ. Edges of a backlog
+      drained faster than ``T₀/2`` per row are left out. Measured on a synthetic 100 Hz stream
+      (``tests/test_io_retime.py``): within 0.1 % of ``T`` up to 10 % of the samples lost (the
+      median of 1a: 0.75, 3.0 and 10.4 % off at 1, 3 and 10 %); beyond ~15 % lost the prior
+      wins and ``T̂`` is the alias.
 2. **Times.** Sample ``i`` cannot have been taken later than any later sample's receive
    time less the periods between them, ``τ_i ≤ t_j − (j − i) T`` for ``j ≥ i`` (a lost sample
    in between only loosens the bound), so
@@ -30,22 +46,27 @@ says when a log looks like this; :func:`steady_clock` estimates ``τ`` from ``t`
    error ``ε`` costs up to ``ε · window_s``, so the window is not made longer than it needs:
    the backlog of up to 3.8 s of samples that every Rasteiro log starts with (delivered
    2.5 ms apart, the sensor at rest) is only partly spread and keeps steps of ``T̂/4`` for up to
-   1.1 s; doubling the window until no burst is left spreads it, but on the LSM9DS0 files,
-   whose ``T̂`` is up to 7 % off (lost samples), it moved the gyro away from the robot
-   (V_500 S1: correlation 0.974 → 0.968 with the 8 s that file needed). ``τ̂_i ≤ t_i``.
+   1.1 s (a 6 s window spreads more of it and moves no file's gyro-robot correlation by more
+   than 0.005, measured with the period of step 1b). ``τ̂_i ≤ t_i``. Inside a stall, lost
+   samples between a row and the next one that arrived without delay cannot be told from
+   receive times (there is no sample counter): there ``τ̂`` can be late by those periods.
 3. **Order.** Where rows arrive faster than ``1/T̂`` over a whole window (rows repeated by
    the logger, a rate change), ``τ̂`` can step back; it is made strictly increasing with a
    least step of ``T̂/4``: ``τ̂_i ← max_{j ≤ i} (τ̂_j + (i − j) T̂/4)``.
 
 Evidence on real data (``tests/test_io_retime.py``, :mod:`acs_jax.io.rasteiro`): on the 58
-Rasteiro files the estimated period is nearly the same for every file of a unit (10.02–10.78 ms
-LSM9DS0, 11.49–11.64 ms RM3100 units; 49 of the 58 within 0.2 % of the unit’s median), although
-the receive times' mean step ranges over 6.4–11.2 ms. The gyro matches the robot's reference (an independent measurement) better: the
-correlation of the rate norms (:func:`acs_jax.io.rasteiro.estimate_ref_lag`) is higher by
-more than 0.005 on 16 files, within 0.005 on 41 and lower on one (V_500 S3 LSM9DS0, 0.872
-→ 0.853); on the ``Sequencia3`` files, whose first turn arrives in a burst, it goes from
-0.85–0.99 to 0.96–0.99 but for that one. The stamps' delays reach 1.5 s: the link delivers a
-backlog of the samples taken before the log began, 2.5 ms apart.
+Rasteiro files the estimated period is a property of the unit, not of the file: 9.997–10.065 ms
+LSM9DS0, 11.50–11.59 ms RM3100 units, 56 of the 58 within 0.3 % of their unit's median,
+although the receive times' mean step ranges over 6.4–11.2 ms (step 1a alone: 10.02–10.78 ms on
+the LSM9DS0, whose lossiest files lose up to 10 % of their samples). The gyro matches the
+robot's reference (an independent measurement) better than on the stamps: the correlation
+of the rate norms (:func:`acs_jax.io.rasteiro.estimate_ref_lag`) is higher by more than 0.005
+on 16 files, within 0.005 on 41 and lower on one (V_500 S3 LSM9DS0, 0.872 → 0.854); on the
+``Sequencia3`` files, whose first turn arrives in a burst, it goes from 0.85–0.99 to
+0.96–0.99 but for that one. The reference lag fitted on the steady clock is the link's own,
+−0.062 … −0.104 s, and the three units of one run agree on it within 23 ms (33 ms and lags to
+−0.049 s with step 1a alone). The stamps' delays reach 1.5 s: the link delivers a backlog of
+the samples taken before the log began, 2.5 ms apart.
 
 A clean stream (steady stamps with jitter) is not bursty and is left alone by the command
 line's ``--time-base auto``; :func:`steady_clock` itself would move it by at most the jitter.
@@ -57,12 +78,21 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-__all__ = ["SteadyClock", "steady_clock", "steady_period", "support_slope", "retime", "apply_time_base", "check_time_base", "clock_extras", "retime_note",
+__all__ = ["SteadyClock", "steady_clock", "steady_period", "support_slope", "block_hulls", "retime", "apply_time_base", "check_time_base", "clock_extras", "retime_note",
            "TIME_BASES", "WINDOW_S", "PERIOD_BLOCK_S"]
 
 WINDOW_S = 2.0  # s, forward window of the sample-time bound (longer than the longest stall)
 PERIOD_BLOCK_S = 1.0  # s, blocks of the period estimate (short: most blocks hold no lost sample)
 MIN_STEP = 0.25  # least step of the result, in periods
+# step 1b, the lost-sample count: an edge's endpoints arrive within LOSS_SIGMA periods of
+# their sample times; a lost sample costs LOSS_COST (a prior of e^-3 ~ 5 % per sample);
+# an edge that no count explains within 3 sigma costs LOSS_OUTLIER whatever the period
+LOSS_SIGMA = 0.1
+LOSS_COST = 3.0
+LOSS_OUTLIER = 4.5
+PERIOD_SEARCH = (0.7, 1.05)  # candidate periods, times the median slope (losses only lengthen it)
+PERIOD_GRID = 2e-5  # relative step of the candidate periods
+MAX_EDGES = 4000  # edges the search uses at most
 TIME_BASES = ("auto", "stamps", "steady")
 
 
@@ -96,23 +126,78 @@ def _lower_hull(y: np.ndarray) -> np.ndarray:
 def support_slope(t: np.ndarray) -> float:
     """Slope (s per sample) of the lower support line of ``(i, t_i)`` at the mean index."""
     y = np.asarray(t, np.float64) - float(t[0])
-    h = _lower_hull(y)
+    return _hull_slope(y, _lower_hull(y))
+
+
+def _hull_slope(y: np.ndarray, h: np.ndarray) -> float:
+    """Slope of the lower hull ``h`` of ``(i, y_i)`` at the mean index."""
     e = int(np.clip(np.searchsorted(h, 0.5 * (len(y) - 1)), 1, len(h) - 1))
     a, b = h[e - 1], h[e]
     return float((y[b] - y[a]) / (b - a))
 
 
+def _blocks(t: np.ndarray, block_s: float) -> np.ndarray:
+    """Row bounds of consecutive blocks of ``block_s`` of receive time: a backlog delivered in
+    a burst (many rows in little time) fills few blocks, so it cannot outvote the rest."""
+    edges = np.searchsorted(t, t[0] + block_s * np.arange(1, int((t[-1] - t[0]) / block_s) + 1))
+    return np.unique(np.concatenate([[0], edges, [len(t)]]))
+
+
+def block_hulls(t: np.ndarray, block_s: float = PERIOD_BLOCK_S):
+    """``(slopes, Δi, Δt)``: the support slope (s per sample) of every block of ``block_s`` of
+    receive time with at least 8 rows (positive ones only), and the edges of every block's
+    lower convex hull of ``(i, t_i)`` (pairs of rows that arrived with less delay than every
+    row between them)."""
+    t = np.asarray(t, np.float64)
+    slopes, di, dt = [], [np.zeros(0)], [np.zeros(0)]
+    bounds = _blocks(t, block_s)
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        if b - a < 2:
+            continue
+        y = t[a:b] - t[a]
+        h = _lower_hull(y)
+        di.append(np.diff(h).astype(np.float64))
+        dt.append(np.diff(y[h]))
+        if b - a >= 8:
+            slopes.append(_hull_slope(y, h))
+    s = np.asarray(slopes, np.float64)
+    return s[s > 0], np.concatenate(di), np.concatenate(dt)
+
+
+def _loss_cost(dt: np.ndarray, di: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """Per candidate period (rows of ``T``) the summed cost of the edges, step 1b of the module
+    docstring: ``min(C, min_{k ≥ 0} [(Δt/T − Δi − k)² / 2σ² + λ k])``."""
+    r0 = dt[None, :] / T[:, None] - di[None, :]
+    k1 = np.maximum(np.floor(r0), 0.0)
+    inv = 0.5 / LOSS_SIGMA**2
+    e = np.minimum((r0 - k1) ** 2 * inv + LOSS_COST * k1, (r0 - k1 - 1.0) ** 2 * inv + LOSS_COST * (k1 + 1.0))
+    return np.minimum(e, LOSS_OUTLIER).sum(axis=1)
+
+
 def steady_period(t: np.ndarray, block_s: float = PERIOD_BLOCK_S) -> float:
-    """``T̂`` (s): the median of the blocks' support slopes (module docstring, step 1)."""
+    """``T̂`` (s), step 1 of the module docstring: the median of the blocks' support slopes
+    (1a), refined by the lost-sample count of every hull edge (1b)."""
     t = np.asarray(t, np.float64)
     mean = (t[-1] - t[0]) / (len(t) - 1)
-    # blocks of receive time, not of rows: a backlog delivered in a burst (many rows in little
-    # time) fills few blocks, so it cannot outvote the rest of the file
-    edges = np.searchsorted(t, t[0] + block_s * np.arange(1, int((t[-1] - t[0]) / block_s) + 1))
-    bounds = np.unique(np.concatenate([[0], edges, [len(t)]]))
-    slopes = [support_slope(t[a:b]) for a, b in zip(bounds[:-1], bounds[1:]) if b - a >= 8]
-    slopes = [s for s in slopes if s > 0]
-    return float(np.median(slopes)) if slopes else float(mean)
+    slopes, di, dt = block_hulls(t, block_s)
+    if slopes.size == 0:
+        return float(mean)
+    T0 = float(np.median(slopes))
+    ok = dt >= 0.5 * T0 * di  # not an edge inside a backlog drained faster than the sensor samples
+    di, dt = di[ok], dt[ok]
+    if di.size == 0:
+        return T0
+    if di.size > MAX_EDGES:  # a long recording: an even subset for the search, all for the refinement
+        sub = np.linspace(0, di.size - 1, MAX_EDGES).astype(int)
+        dis, dts = di[sub], dt[sub]
+    else:
+        dis, dts = di, dt
+    grid = T0 * np.exp(np.arange(np.log(PERIOD_SEARCH[0]), np.log(PERIOD_SEARCH[1]), PERIOD_GRID))
+    cost = np.concatenate([_loss_cost(dts, dis, grid[s:s + 512]) for s in range(0, grid.size, 512)])
+    T = float(grid[int(np.argmin(cost))])
+    k = np.maximum(np.round(dt / T - di), 0.0)
+    inl = np.abs(dt / T - di - k) < 3.0 * LOSS_SIGMA
+    return float(dt[inl].sum() / (di[inl] + k[inl]).sum()) if inl.any() else T
 
 
 def steady_clock(t, window_s: float = WINDOW_S, period_block_s: float = PERIOD_BLOCK_S) -> SteadyClock:
