@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 from conftest import data_root, needs_data
 
-from acs_jax.io.retime import apply_time_base, block_hulls, retime, steady_clock, steady_period, support_slope
+from acs_jax.io.retime import (apply_time_base, block_hulls, clock_extras, retime, retime_note, steady_clock, steady_period,
+                               support_slope)
 from acs_jax.io.validate import time_base_bursts
 from acs_jax.recording import Recording
 
@@ -75,6 +76,11 @@ def test_period_counts_lost_samples(seed):
     # seen from receive times (no sample counter): there a few periods
     assert np.percentile(err, 50) < 0.1 * 0.01 and np.percentile(err, 90) < 0.01
     assert err.max() < 15 * 0.01
+    # the note counts them: sample periods of the span with no row (true: ~600)
+    info = clock_extras(steady_clock(t), t)["time_base"]
+    true_lost = int(round((tau[-1] - tau[0]) / 0.01)) - (len(t) - 1)
+    assert abs(info["lost_samples"] - true_lost) <= 0.02 * true_lost
+    assert f"{info['lost_samples']} samples lost" in retime_note("x", info)
 
 
 def _packets(seed=0, n=6000, T=0.0115, lost=0.005, sizes=(7, 8)):

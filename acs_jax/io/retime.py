@@ -231,9 +231,13 @@ def check_time_base(time_base: str) -> str:
 
 def clock_extras(c: SteadyClock, stamps) -> dict:
     """What a re-timed recording's ``extras`` record: ``time_base`` (the method, period,
-    delays and window) and ``t_stamps`` (the stamps as read)."""
+    delays, window, and the samples lost: sample periods of the span with no row) and
+    ``t_stamps`` (the stamps as read)."""
+    n = c.t.size
+    lost = max(int(round((c.t[-1] - c.t[0]) / c.period_s)) - (n - 1), 0)  # sample periods with no row
     info = {"method": "steady", "period_s": c.period_s, "delay_mean_s": float(np.mean(c.delay)),
-            "delay_max_s": float(np.max(c.delay)), "window_s": c.window_s}
+            "delay_max_s": float(np.max(c.delay)), "window_s": c.window_s, "lost_samples": lost,
+            "lost_fraction": lost / (n - 1 + lost)}
     return {"time_base": info, "t_stamps": np.asarray(stamps, np.float64)}
 
 
@@ -269,6 +273,8 @@ def retime(rec, window_s: float = WINDOW_S):
 
 def retime_note(where: str, info: dict) -> str:
     """The line a user sees about a re-timing (``info``: :func:`clock_extras`'s ``time_base``)."""
+    lost = info.get("lost_samples", 0)
+    gaps = f"; {lost} samples lost ({100 * info['lost_fraction']:.1f} %)" if lost else ""
     return (f"{where}: re-timed on a steady sample clock of {1e3 * info['period_s']:.2f} ms "
             f"({1.0 / info['period_s']:.1f} Hz; receive delays mean {1e3 * info['delay_mean_s']:.0f} ms, max "
-            f"{1e3 * info['delay_max_s']:.0f} ms); --time-base stamps keeps the stamps as they are")
+            f"{1e3 * info['delay_max_s']:.0f} ms{gaps}); --time-base stamps keeps the stamps as they are")
