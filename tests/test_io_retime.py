@@ -113,6 +113,12 @@ def test_period_of_a_clean_clock_and_of_a_long_one():
     rng = np.random.default_rng(4)
     t = 3.0 + np.arange(20000) * 0.002 + rng.uniform(0.0, 2e-4, 20000)  # 500 Hz, 0.2 ms jitter
     assert steady_period(t) == pytest.approx(0.002, rel=2e-4)
+    # 4 kHz with 2 % lost: 1 s blocks give hull edges of thousands of rows, longer than the
+    # grid search resolves; they join the refinement once the period can count their losses
+    T = 2.5e-4
+    tau = np.cumsum(np.where(rng.random(240000) < 0.02, 2 * T, T))
+    t = np.maximum.accumulate(tau + rng.exponential(0.3 * T, tau.size)) + np.arange(tau.size) * 1e-9
+    assert steady_period(t) == pytest.approx(T, rel=1e-4)
 
 
 def test_clean_clock_is_kept_and_fast_rows_stay_ordered():

@@ -93,6 +93,7 @@ LOSS_OUTLIER = 4.5
 PERIOD_SEARCH = (0.7, 1.05)  # candidate periods, times the median slope (losses only lengthen it)
 PERIOD_GRID = 2e-5  # relative step of the candidate periods
 MAX_EDGES = 4000  # edges the search uses at most
+SEARCH_ROWS = 500  # longest edge (rows) the grid search uses
 TIME_BASES = ("auto", "stamps", "steady")
 
 
@@ -187,17 +188,27 @@ def steady_period(t: np.ndarray, block_s: float = PERIOD_BLOCK_S) -> float:
     di, dt = di[ok], dt[ok]
     if di.size == 0:
         return T0
-    if di.size > MAX_EDGES:  # a long recording: an even subset for the search, all for the refinement
-        sub = np.linspace(0, di.size - 1, MAX_EDGES).astype(int)
-        dis, dts = di[sub], dt[sub]
-    else:
-        dis, dts = di, dt
+    # the grid resolves edges of up to SEARCH_ROWS rows (its step is 1/10 of such an edge's
+    # σ/Δi); longer ones (a fast sensor over 1 s blocks) join the refinement, doubling the
+    # length each time, as the period gets precise enough to count their lost samples
+    short = di <= SEARCH_ROWS
+    dis, dts = (di[short], dt[short]) if short.any() else (di, dt)
+    if dis.size > MAX_EDGES:  # a long recording: an even subset for the search, all for the refinement
+        sub = np.linspace(0, dis.size - 1, MAX_EDGES).astype(int)
+        dis, dts = dis[sub], dts[sub]
     grid = T0 * np.exp(np.arange(np.log(PERIOD_SEARCH[0]), np.log(PERIOD_SEARCH[1]), PERIOD_GRID))
-    cost = np.concatenate([_loss_cost(dts, dis, grid[s:s + 512]) for s in range(0, grid.size, 512)])
+    cost = np.concatenate([_loss_cost(dts, dis, grid[s:s + 128]) for s in range(0, grid.size, 128)])
     T = float(grid[int(np.argmin(cost))])
-    k = np.maximum(np.round(dt / T - di), 0.0)
-    inl = np.abs(dt / T - di - k) < 3.0 * LOSS_SIGMA
-    return float(dt[inl].sum() / (di[inl] + k[inl]).sum()) if inl.any() else T
+    lim = max(float(dis.max()), 1.0)
+    while True:
+        use = di <= lim
+        k = np.maximum(np.round(dt[use] / T - di[use]), 0.0)
+        inl = np.abs(dt[use] / T - di[use] - k) < 3.0 * LOSS_SIGMA
+        if inl.any():
+            T = float(dt[use][inl].sum() / (di[use][inl] + k[inl]).sum())
+        if lim >= di.max():
+            return T
+        lim *= 2.0
 
 
 def steady_clock(t, window_s: float = WINDOW_S, period_block_s: float = PERIOD_BLOCK_S) -> SteadyClock:
