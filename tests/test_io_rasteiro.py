@@ -153,7 +153,7 @@ def test_every_raw_file_loads_clean():
         runs.setdefault(f.parent, []).append(rec.extras["ref_lag_s"])
         # the steady clock's period is a property of the unit, not of the file (the receive
         # times' mean step ranges over 6.4-11.2 ms): within 0.5 % of the unit's (10.02 ms
-        # LSM9DS0, 11.56 ms RM3100 units), also on the LSM9DS0 files that lose up to 10 % of
+        # LSM9DS0, 11.56 ms RM3100 units), also on the LSM9DS0 files that lose 7-8 % of
         # their samples (the median of the blocks' slopes alone was up to 7 % long there)
         lo, hi = (0.00997, 0.01008) if f.stem == "LSM9DS0" else (0.01148, 0.01162)
         assert lo < rec.extras["time_base"]["period_s"] < hi, f

@@ -1,7 +1,7 @@
 """Re-timing bursty receive times on a steady sample clock (:mod:`acs_jax.io.retime`).
 
-Against known answers: a synthetic sensor clock with lost samples, random delivery delays
-and stalls delivered in bursts; a clean clock left alone; the lower support line of points
+Against known answers: a synthetic sensor clock with lost samples (1 and 10 %), random
+delivery delays and stalls delivered in bursts; a packetised link; a clean clock left alone; the lower support line of points
 with known delay-free ends. On real data (skips without ``$ACS_JAX_DATA/rasteiro``): on the
 steady clock the gyro agrees better with the ABB robot's reference, an independent
 measurement of the same motion.

@@ -132,3 +132,31 @@ def test_numpy_metric_and_frames_against_jax_and_scipy():
     np.testing.assert_allclose(_ned_to_enu(ned), qr, atol=1e-12)
     ypr = ref.as_euler("ZYX")
     np.testing.assert_allclose(_to_rpy(qr), ypr[:, ::-1], atol=1e-9)
+
+
+def test_report_shows_the_time_base_of_a_retimed_recording(tmp_path):
+    # a 100 Hz stream with 5 % of its samples lost and stalls delivered in bursts: the report
+    # gives the steady clock's period and the lost samples (the synthetic truth), and a figure
+    from acs_jax.io.retime import retime
+    from acs_jax.report import make_report
+    from acs_jax.recording import Recording
+
+    rng = np.random.default_rng(5)
+    n, T = 4000, 0.01
+    tau = np.cumsum(np.where(rng.random(n) < 0.05, 2 * T, T))
+    t = tau + rng.exponential(0.004, n)
+    for s0 in (500, 2000, 3200):
+        t[s0:s0 + 40] = tau[s0 + 40] + np.arange(40) * 0.0025
+    t = np.maximum.accumulate(t) + np.arange(n) * 1e-7
+    true_lost = int(round((tau[-1] - tau[0]) / T)) - (n - 1)
+    acc = np.tile([0.0, 0.0, 9.81], (n, 1))
+    rec = retime(Recording(t=t, gyr=np.zeros((n, 3)), acc=acc, name="bursty"))
+    plain = synthetic(300, seed=2, name="steady")
+    index = make_report([rec, plain], [np.tile([1.0, 0, 0, 0], (n, 1)), plain.quat_ref], tmp_path / "rep")
+    text = index.read_text()
+    assert "## Time base" in text and "(bursty_time_base.png)" in text and _is_png(index.parent / "bursty_time_base.png")
+    row = next(line for line in text.splitlines() if line.startswith("| bursty |") and "%" in line)
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert float(cells[1]) == pytest.approx(10.0, rel=2e-3)
+    assert abs(int(cells[3].split()[0]) - true_lost) <= 0.03 * true_lost
+    assert not (index.parent / "steady_time_base.png").exists()  # a recording on its own clock: no figure

@@ -58,7 +58,7 @@ Evidence on real data (``tests/test_io_retime.py``, :mod:`acs_jax.io.rasteiro`):
 Rasteiro files the estimated period is a property of the unit, not of the file: 9.997–10.065 ms
 LSM9DS0, 11.50–11.59 ms RM3100 units, 56 of the 58 within 0.3 % of their unit's median,
 although the receive times' mean step ranges over 6.4–11.2 ms (step 1a alone: 10.02–10.78 ms on
-the LSM9DS0, whose lossiest files lose up to 10 % of their samples). The gyro matches the
+the LSM9DS0, whose lossiest files lose 7–8 % of their samples; the median file 0.4 %). The gyro matches the
 robot's reference (an independent measurement) better than on the stamps: the correlation
 of the rate norms (:func:`acs_jax.io.rasteiro.estimate_ref_lag`) is higher by more than 0.005
 on 16 files, within 0.005 on 41 and lower on one (V_500 S3 LSM9DS0, 0.872 → 0.854); on the
@@ -79,7 +79,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 __all__ = ["SteadyClock", "steady_clock", "steady_period", "support_slope", "block_hulls", "retime", "apply_time_base", "check_time_base", "clock_extras", "retime_note",
-           "TIME_BASES", "WINDOW_S", "PERIOD_BLOCK_S"]
+           "lost_samples", "TIME_BASES", "WINDOW_S", "PERIOD_BLOCK_S"]
 
 WINDOW_S = 2.0  # s, forward window of the sample-time bound (longer than the longest stall)
 PERIOD_BLOCK_S = 1.0  # s, blocks of the period estimate (short: most blocks hold no lost sample)
@@ -240,12 +240,21 @@ def check_time_base(time_base: str) -> str:
     return time_base
 
 
+def lost_samples(t: np.ndarray, period_s: float) -> int:
+    """Samples missing from a steady clock ``t``: ``round(Σ (Δt/T − 1))`` over its steps of at
+    least ``T/2`` (the time the clock spans beyond one period a row; a start-up backlog left
+    bunched, steps of ``T/4``, does not offset it; inside a stall the lost time is spread over
+    fractional steps, so whole steps alone would miss it)."""
+    steps = np.diff(np.asarray(t, np.float64)) / period_s
+    return max(int(round(float(np.sum(steps[steps >= 0.5] - 1.0)))), 0)
+
+
 def clock_extras(c: SteadyClock, stamps) -> dict:
     """What a re-timed recording's ``extras`` record: ``time_base`` (the method, period,
     delays, window, and the samples lost: sample periods of the span with no row) and
     ``t_stamps`` (the stamps as read)."""
     n = c.t.size
-    lost = max(int(round((c.t[-1] - c.t[0]) / c.period_s)) - (n - 1), 0)  # sample periods with no row
+    lost = lost_samples(c.t, c.period_s)
     info = {"method": "steady", "period_s": c.period_s, "delay_mean_s": float(np.mean(c.delay)),
             "delay_max_s": float(np.max(c.delay)), "window_s": c.window_s, "lost_samples": lost,
             "lost_fraction": lost / (n - 1 + lost)}

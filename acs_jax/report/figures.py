@@ -11,9 +11,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from acs_jax.atomic import atomic_path  # noqa: E402
+from acs_jax.io.retime import lost_samples  # noqa: E402
 from acs_jax.report.evaluate import Evaluation  # noqa: E402
 
-__all__ = ["plot_attitude", "plot_error", "plot_peers", "METRICS"]
+__all__ = ["plot_attitude", "plot_error", "plot_peers", "plot_time_base", "METRICS"]
 
 METRICS = ("total", "heading", "inclination")
 _MAX_POINTS = 20000
@@ -104,3 +105,30 @@ def plot_peers(table: dict[str, dict[str, dict[str, float]]], path: Path) -> Pat
     axes[0].set_title("RMSE per recording against peers (BROAD metric)")
     fig.tight_layout()
     return _save(fig, path)
+
+
+def plot_time_base(t: np.ndarray, t_stamps: np.ndarray, period_s: float, name: str, path: Path) -> Path:
+    """A re-timed recording (:mod:`acs_jax.io.retime`): top, each row's receive delay (stamp −
+    sample time, ms) against its sample time; bottom, the steps between sample times in
+    periods (1: steady; 2, 3, …: samples lost; ¼: the least step, a backlog left bunched)."""
+    t = np.asarray(t, np.float64)
+    ts = np.asarray(t_stamps, np.float64)
+    t0 = t - t[0]
+    delay = 1e3 * ((ts - ts[0]) - t0)
+    delay -= delay.min()
+    steps = np.diff(t) / period_s
+    s = _stride(t.size)
+    fig, (a, b) = plt.subplots(2, 1, figsize=(10, 5.5), sharex=True, height_ratios=(2, 1))
+    a.plot(t0[s], delay[s], color="tab:blue", lw=0.7)
+    a.set_ylabel("receive delay [ms]")
+    a.grid(alpha=0.3)
+    lost = lost_samples(t, period_s)
+    a.set_title(f"{name}: re-timed on a steady clock of {1e3 * period_s:.2f} ms ({lost} samples lost)")
+    b.plot(t0[1:][s], steps[s], ".", ms=2, color="k")
+    b.set_ylabel("step [periods]")
+    b.set_xlabel("sample time [s]")
+    b.set_ylim(0.0, max(3.5, min(float(steps.max()) + 0.5, 10.0)))
+    b.grid(alpha=0.3)
+    fig.tight_layout()
+    return _save(fig, path)
+

@@ -12,7 +12,7 @@ import numpy as np
 from acs_jax.atomic import atomic_write
 from acs_jax.recording import Recording
 from acs_jax.report.evaluate import Evaluation, evaluate
-from acs_jax.report.figures import METRICS, plot_attitude, plot_error, plot_peers
+from acs_jax.report.figures import METRICS, plot_attitude, plot_error, plot_peers, plot_time_base
 
 __all__ = ["make_report", "load_peers"]
 
@@ -84,6 +84,10 @@ def make_report(recordings: Sequence[Recording], estimates: Sequence | Mapping, 
         f = {"attitude": plot_attitude(ev, out_dir / f"{slug}_attitude.png", method).name}
         if ev.rmse is not None:
             f["error"] = plot_error(ev, out_dir / f"{slug}_error.png").name
+        tb = rec.extras.get("time_base")
+        if tb and rec.extras.get("t_stamps") is not None and len(rec.extras["t_stamps"]) == rec.n:
+            f["time_base"] = plot_time_base(rec.t, rec.extras["t_stamps"], tb["period_s"], ev.name,
+                                            out_dir / f"{slug}_time_base.png").name
         figs.append(f)
 
     peer_table = None
@@ -119,12 +123,27 @@ def make_report(recordings: Sequence[Recording], estimates: Sequence | Mapping, 
         for name, row in peer_table.items():
             for m, vals in row.items():
                 lines.append(f"| {name} | {m} | " + " | ".join(_fmt(vals.get(k)) for k in METRICS) + " |")
+    retimed = [(rec, f) for rec, f in zip(recordings, figs) if "time_base" in f]
+    if retimed:
+        lines += ["", "## Time base", "",
+                  "Time stamps that arrived in bursts (receive times of a buffering link) were re-timed on a steady "
+                  "sample clock before the filter (`acs_jax.io.retime`; `--time-base stamps` keeps them):", "",
+                  "| recording | period [ms] | rate [Hz] | samples lost | receive delay mean / max [ms] |",
+                  "|---|---:|---:|---:|---:|"]
+        for rec, _ in retimed:
+            tb = rec.extras["time_base"]
+            lost = tb.get("lost_samples")
+            lost_s = "–" if lost is None else f"{lost} ({100 * tb.get('lost_fraction', 0.0):.1f} %)"
+            lines.append(f"| {rec.name} | {1e3 * tb['period_s']:.3f} | {1.0 / tb['period_s']:.2f} | {lost_s} | "
+                         f"{1e3 * tb['delay_mean_s']:.0f} / {1e3 * tb['delay_max_s']:.0f} |")
     lines += ["", "## Figures", ""]
     for ev, f in zip(evs, figs):
         lines += [f"### {ev.name}", ""]
         lines.append(f"![{ev.name}: attitude]({f['attitude']})")
         if "error" in f:
             lines += ["", f"![{ev.name}: error]({f['error']})"]
+        if "time_base" in f:
+            lines += ["", f"![{ev.name}: time base]({f['time_base']})"]
         lines.append("")
     results = {"method": method, "recordings": [{"name": ev.name, "samples": ev.n, "duration_s": ev.duration, "magnetometer": ev.used_mag,
                                                   "rmse_deg": ev.rmse, "figures": f} for ev, f in zip(evs, figs)]}
