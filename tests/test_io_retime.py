@@ -187,6 +187,12 @@ def test_load_recording_and_the_command_line_take_the_option(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["estimate", "--help"])
     assert "--time-base" in capsys.readouterr().out
+    # the report shows the clock (period, lost samples, delays) unless asked to keep the stamps
+    for extra, shown in (([], True), (["--time-base", "stamps"], False)):
+        d = tmp_path / f"rep{len(extra)}"
+        assert main(["report", str(f), "--no-mag", "--backend", "jax", "--out", str(d), *extra]) == 0
+        assert ("## Time base" in (d / "index.md").read_text()) is shown
+        assert (d / "bursty_time_base.png").exists() is shown
 
 
 S3 = ["V_300", "V_500", "V_800", "V1000", "V1500"]

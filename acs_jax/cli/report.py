@@ -80,6 +80,8 @@ def _main(args) -> int:
         kw["imu_topic"] = args.imu_topic
     if args.mag_topic is not None:
         kw["mag_topic"] = args.mag_topic
+    if args.time_base != "auto":
+        kw["time_base"] = args.time_base
     recs, ests, mags = [], [], []
     for path in tqdm(args.inputs, desc="report", unit="rec", file=sys.stderr, disable=len(args.inputs) < 2):
         rec = load_input(path, args.format, **kw)
@@ -106,6 +108,11 @@ def register(subparsers) -> None:
                    help="other methods' RMSE: {recording: {peer_name: {total, heading, inclination}}} in degrees")
     p.add_argument("--imu-topic", default=None, help="MCAP input: the IMU topic (default: the only one)")
     p.add_argument("--mag-topic", default=None, help="MCAP input: the magnetometer topic (default: the one in the IMU's frame; '' for none)")
+    from acs_jax.io.retime import TIME_BASES
+
+    p.add_argument("--time-base", choices=TIME_BASES, default="auto",
+                   help="auto: re-time time stamps that arrive in bursts on a steady sample clock (the report then "
+                        "shows the period, the samples lost and the receive delays); steady: always; stamps: never")
     p.add_argument("--title", default="acs_jax attitude report", help="title of index.md")
     p.add_argument("--backend", choices=("auto", "c", "jax"), default="auto",
                    help="filter implementation: c (compiled C filter), jax, auto (c when a C compiler is found)")
