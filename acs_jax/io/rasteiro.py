@@ -16,7 +16,9 @@ What :func:`load_rasteiro` does, in order:
    lag is estimated and the reference is taken at the sample times; ``"stamps"`` keeps
    the receive times (``extras["t_stamps"]`` keeps them). On the steady clock the gyro
    matches the robot better (the lag fit's rate-norm correlation: higher on 16 files, equal
-   within 0.005 on 41, lower on V_500 S3 LSM9DS0, 0.872 → 0.853; see :mod:`acs_jax.io.retime`).
+   within 0.005 on 41, lower on V_500 S3 LSM9DS0, 0.872 → 0.854; see :mod:`acs_jax.io.retime`).
+   The clock's period counts the lost samples (up to 7–8 % on three LSM9DS0 files): it comes
+   out 10.00–10.07 ms for every LSM9DS0 file, 11.50–11.59 ms for the RM3100 units.
    Rows sampled before the reference starts (the start-up backlog, up to 3.8 s of samples
    the link delivers first) have no reference and are masked.
 2. **Units.** Gyro: deg/s for the RM3100 units; the LSM9DS0's numbers match the robot at
