@@ -612,7 +612,8 @@ def _as_array(name: str, a, n: int | None, width: int | None):
 
 
 def estimate(gyr, acc, mag=None, *, rate_hz: float | None = None, t=None, params=None, frame: str = "enu",
-             config=None, calib=None, backend: str = "auto", temp=None, time_base: str = "auto") -> Estimate:
+             config=None, calib=None, backend: str = "auto", temp=None, time_base: str = "auto",
+             seq=None) -> Estimate:
     """Attitude of one recording from NumPy arrays, in SI units.
 
     ``gyr`` (N, 3) rad/s, ``acc`` (N, 3) m/s², ``mag`` (N, 3) µT or None (6-axis: roll and
@@ -625,14 +626,17 @@ def estimate(gyr, acc, mag=None, *, rate_hz: float | None = None, t=None, params
     ``backend``: ``"auto"``, ``"c"`` or ``"jax"`` (module docstring). ``time_base`` (with
     ``t``): ``"auto"`` re-times stamps that arrive in bursts (receive times of a buffered
     link) on a steady sample clock for the filter, ``"steady"`` always, ``"stamps"`` never
-    (:mod:`acs_jax.io.retime`; a note goes to stderr); ``Estimate.t`` stays ``t``.
+    (:mod:`acs_jax.io.retime`; a note goes to stderr); ``Estimate.t`` stays ``t``. ``seq``
+    (N,): the sensor's own sample counter, if it has one (integers, wrapping at the least power
+    of 2 or 10 above the largest): the re-timing then takes the clock from it
+    (:func:`acs_jax.io.retime.counter_clock`, exact with lost samples).
 
     NaN/Inf, empty input or time stamps that do not increase raise
     :class:`acs_jax.recording.RecordingError` (a ``ValueError``) naming the array and row,
     as the file loaders do.
     """
     from acs_jax.io.validate import validate
-    from acs_jax.recording import Recording
+    from acs_jax.recording import Recording, RecordingError
 
     if frame not in ("enu", "ned"):
         raise ValueError(f"frame must be 'enu' or 'ned', got {frame!r}")
@@ -649,7 +653,19 @@ def estimate(gyr, acc, mag=None, *, rate_hz: float | None = None, t=None, params
         tt = np.arange(n, dtype=np.float64) / float(rate_hz)
     else:
         tt = _as_array("t", t, n, None)
-    rec = Recording(t=tt, gyr=g, acc=a, mag=m, temp=tp, name="input")
+    extras = {}
+    if seq is not None:
+        if t is None:
+            raise ValueError("seq= (a sample counter) re-times stamps: give t= with it, not rate_hz=")
+        from acs_jax.io.retime import CounterError, unwrap_counter
+
+        sq = _as_array("seq", seq, n, None)
+        try:
+            unwrap_counter(sq)
+        except CounterError as e:
+            raise RecordingError(f"acs_jax.estimate: seq{'' if e.row is None else f' row {e.row}'}: {e.reason}") from None
+        extras["seq"] = sq
+    rec = Recording(t=tt, gyr=g, acc=a, mag=m, temp=tp, name="input", extras=extras)
     # the loaders' checks: empty, non-finite (array, column, row), time stamps; the units are the caller's
     rec = validate(rec, source="acs_jax.estimate", check_units=False, rows=np.arange(n), row_label="row")
     if t is not None:

@@ -101,6 +101,19 @@ def test_mapping_units_index_columns_delimiter(tmp_path):
     assert rec.extras["format"] == "logger"
 
 
+def test_mapping_sample_counter_column(tmp_path):
+    """A sample counter column named by the mapping, wrapping at the mapping's seq_modulus."""
+    m = tmp_path / "m.toml"
+    m.write_text('[format]\nseq_modulus = 100\n[columns]\nt = "time"\ngyr = ["gx", "gy", "gz"]\n'
+                 'acc = ["ax", "ay", "az"]\nseq = "Count"\n')
+    p = tmp_path / "d.csv"
+    rows = ["time,gx,gy,gz,ax,ay,az,Count"] + [f"{0.01 * k},0,0,0,0,0,9.81,{(90 + k) % 100}" for k in range(30)]
+    p.write_text("\n".join(rows) + "\n")
+    rec = load_csv(p, m)
+    np.testing.assert_array_equal(rec.extras["seq"], (90 + np.arange(30)) % 100)
+    assert rec.extras["seq_modulus"] == 100
+
+
 def test_mapping_errors_are_one_line(tmp_path):
     bad = {
         "[columns]\ngyr = [\"a\", \"b\"]\nacc = [\"c\", \"d\", \"e\"]\nt = \"t\"\n": "columns.gyr needs 3",
@@ -108,6 +121,10 @@ def test_mapping_errors_are_one_line(tmp_path):
         "[columns]\ngyr = [\"a\", \"b\", \"c\"]\nacc = [\"c\", \"d\", \"e\"]\nt = \"t\"\n[units]\ngyr = \"rpm\"\n": "units.gyr",
         "[columns]\ngyr = [\"a\", \"b\", \"c\"]\nacc = [\"c\", \"d\", \"e\"]\n": "sample_rate",
         "[colums]\n": "unknown table",
+        "[format]\nseq_modulus = 1\n[columns]\ngyr = [\"a\", \"b\", \"c\"]\nacc = [\"c\", \"d\", \"e\"]\nt = \"t\"\n"
+        "seq = \"n\"\n": "seq_modulus",
+        "[format]\nseq_modulus = 256\n[columns]\ngyr = [\"a\", \"b\", \"c\"]\nacc = [\"c\", \"d\", \"e\"]\nt = \"t\"\n":
+            "columns.seq",
     }
     for i, (text, msg) in enumerate(bad.items()):
         m = tmp_path / f"m{i}.toml"

@@ -237,3 +237,90 @@ def test_api_estimate_counts_a_turn_that_arrives_in_a_burst(capsys):
     assert "re-timed on a steady sample clock" in capsys.readouterr().err
     assert abs(yaw["auto"] - turned) < 0.03 * turned
     assert yaw["stamps"] < 0.4 * turned
+
+
+# ----------------------------------------------------------------------------- a sample counter
+def test_counter_clock_is_exact_where_the_stamps_cannot_be():
+    # 10 % lost and stalls: from the stamps alone the lost samples inside a stall cannot be
+    # placed (several periods off there); the sensor's 8-bit counter places every sample
+    from acs_jax.io.retime import counter_clock
+
+    t, tau = _bursty(seed=1, lost=0.10)
+    idx = np.round((tau - tau[0]) / 0.01).astype(int)
+    c = counter_clock(t, idx % 256)
+    err = c.t - tau
+    assert np.ptp(err) < 0.1 * 0.01 and np.all(c.delay >= 0)
+    assert c.period_s == pytest.approx(0.01, rel=1e-5) and c.method == "counter"
+    assert c.lost == idx[-1] - (idx.size - 1)
+    s = steady_clock(t)
+    assert np.ptp(s.t - tau) > 5 * 0.01
+
+
+def test_unwrap_counter_wraps_and_refuses_what_is_not_a_count():
+    from acs_jax.io.retime import CounterError, unwrap_counter
+
+    np.testing.assert_array_equal(unwrap_counter([254, 255, 0, 2]), [0, 1, 2, 4])  # 8 bit, one lost
+    np.testing.assert_array_equal(unwrap_counter([998, 999, 0, 1]), [0, 1, 2, 3])  # wraps at 1000
+    np.testing.assert_array_equal(unwrap_counter([98, 99, 0], modulus=128), [0, 1, 30])
+    for bad, row in (([0, 1, 1, 2], 2), ([0, 1.5, 2], 1), ([3, -1, 4], 1)):
+        with pytest.raises(CounterError) as e:
+            unwrap_counter(bad)
+        assert e.value.row == row
+    with pytest.raises(CounterError, match="not below the modulus 256"):
+        unwrap_counter([0, 300, 2], modulus=256)
+
+
+def test_csv_with_a_counter_column_is_retimed_from_it(tmp_path):
+    from acs_jax.io import load_recording
+    from acs_jax.io.registry import save_recording
+    from acs_jax.recording import RecordingError
+
+    t, tau = _bursty(seed=2, n=3000, lost=0.08)
+    idx = np.round((tau - tau[0]) / 0.01).astype(int)
+    n = t.size
+    rec = Recording(t=t, gyr=np.zeros((n, 3)), acc=np.tile([0.0, 0.0, 9.81], (n, 1)), name="c",
+                    extras={"seq": (idx % 256).astype(float)})
+    f = tmp_path / "counted.csv"
+    save_recording(rec, f)
+    assert f.read_text().splitlines()[0].endswith(",seq")
+    got = load_recording(f)
+    tb = got.extras["time_base"]
+    assert tb["method"] == "counter" and tb["lost_samples"] == idx[-1] - (n - 1)
+    assert np.ptp(got.t - (tau - tau[0]) - got.t[0]) < 0.1 * 0.01
+    assert any("from its sample counter" in w for w in got.extras["warnings"])
+    # a repeated count is a file error naming the line and the column
+    lines = f.read_text().splitlines()
+    head, rows = lines[0], lines[1:]
+    cells = rows[10].split(",")
+    cells[-1] = rows[9].split(",")[-1]
+    rows[10] = ",".join(cells)
+    bad = tmp_path / "bad.csv"
+    bad.write_text("\n".join([head] + rows) + "\n")
+    with pytest.raises(RecordingError, match=r"line 12: column seq \(the sample counter\): repeats"):
+        load_recording(bad)
+
+
+def test_api_estimate_takes_a_sample_counter(capsys):
+    """The turns of the test above, now with 10 % of the samples lost: from the stamps alone the
+    lost samples inside a stall cannot be placed, from the counter (``seq=``) they are, and the
+    yaw change is the turned angle."""
+    import acs_jax
+    from acs_jax.recording import RecordingError
+
+    t, tau, starts = _bursty(seed=2, n=3000, lost=0.10, return_starts=True)
+    idx = np.round((tau - tau[0]) / 0.01).astype(int)
+    n = len(t)
+    gyr = np.zeros((n, 3))
+    for s0 in starts:
+        gyr[s0 + 10:s0 + 40, 2] = 1.0
+    # the truth: each turn row's rate held until the next sample (lost ones included)
+    turned = np.degrees(np.sum(gyr[:-1, 2] * np.diff(tau)))
+    acc = np.tile([0.0, 0.0, 9.81], (n, 1))
+    res = acs_jax.estimate(gyr, acc, t=t, seq=idx % 256, backend="jax")
+    y = np.degrees(np.unwrap(np.radians(res.rpy_deg[:, 2])))
+    assert abs((y[-1] - y[0]) - turned) < 0.01 * turned
+    assert "from its sample counter" in capsys.readouterr().err
+    with pytest.raises(RecordingError, match="seq row 5"):
+        acs_jax.estimate(gyr, acc, t=t, seq=np.r_[idx[:5], idx[4], idx[6:]] % 256, backend="jax")
+    with pytest.raises(ValueError, match="give t="):
+        acs_jax.estimate(gyr, acc, rate_hz=100.0, seq=idx % 256)

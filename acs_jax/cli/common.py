@@ -48,8 +48,9 @@ def add_data_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--time-base", choices=TIME_BASES, default="auto",
                    help="time stamps that arrive in bursts (receive times of a buffered serial or radio link: many "
                         "steps far shorter than the sample period, then a stall) under-count the turns inside a "
-                        "burst. auto (default): re-time such stamps on a steady sample clock (acs_jax.io.retime), "
-                        "with a note; steady: always; stamps: use the stamps as they are")
+                        "burst. auto (default): re-time such stamps on a steady sample clock (acs_jax.io.retime; from the "
+                        "sensor's sample counter where the file has one, a CSV seq column), with a note; steady: "
+                        "always; stamps: use the stamps as they are")
     p.add_argument("--max-gap", metavar="SECONDS", type=float, default=None,
                    help="longest accepted step between time stamps (default: max(1 s, 50 x the median step)); "
                         "longer gaps are refused (see --on-gap)")

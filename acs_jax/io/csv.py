@@ -4,10 +4,14 @@ Default layout
 ==============
 A header line naming the columns (any order, extra columns ignored)::
 
-    t,gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z[,mag_x,mag_y,mag_z][,temp][,qw,qx,qy,qz][,eval_mask]
+    t,gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z[,mag_x,mag_y,mag_z][,temp][,qw,qx,qy,qz][,eval_mask][,seq]
 
 in s, rad/s, m/s², µT, °C; ``qw..qz`` a reference orientation body→ENU; ``eval_mask``
-(or ``mask``) 1/0 or true/false. Optional groups must be complete (all three ``mag_*``,
+(or ``mask``) 1/0 or true/false; ``seq`` (or ``counter``) the sensor's own sample counter
+(integers, wrapping at the least power of 2 or 10 above the largest, or at
+``format.seq_modulus``): where the stamps are receive times that arrive in bursts, the
+re-timing takes the sample clock from it (:func:`acs_jax.io.retime.counter_clock`: exact, lost
+samples included). Optional groups must be complete (all three ``mag_*``,
 all four ``q*``). Lines starting with ``#`` and blank lines are skipped. An empty
 reference cell (or ``nan``) is a missing reference sample; empty sensor cells are errors.
 
@@ -25,12 +29,13 @@ Other layouts and units are described by a mapping; presets live in
     header = true            # false: columns below are 0-based indices (≥ 0) instead of names
     sample_rate = 102.4      # Hz (> 0; alias rate_hz); needed when units.time = "samples" or there is no t column
     frame = "enu"            # earth frame of the reference quaternion (enu | ned)
+    seq_modulus = 256        # optional: where the sample counter (columns.seq) wraps
 
     [columns]                # a name (header = true) or an index (header = false) per field
     t = "Time (s)"           # optional if sample_rate is given
     gyr = ["Gx", "Gy", "Gz"] # required
     acc = ["Ax", "Ay", "Az"] # required
-    mag = ["Mx", "My", "Mz"] # optional, as are temp = "T", quat = [w, x, y, z], eval_mask = "m"
+    mag = ["Mx", "My", "Mz"] # optional, as are temp = "T", quat = [w, x, y, z], eval_mask = "m", seq = "Count"
 
     [units]
     time = "s"               # s | ms | us | ns | samples (a sample index; uses sample_rate)
@@ -75,9 +80,9 @@ _ACC = {"m/s2": 1.0, "m/s^2": 1.0, "m/s²": 1.0, "g": STANDARD_GRAVITY}
 _MAG = {"ut": 1.0, "µt": 1.0, "gauss": 100.0, "g": 100.0, "nt": 1e-3, "mt": 1e3, "t": 1e6,
         "au": None, "direction": None}  # None: arbitrary units (direction only), scaled to a nominal norm
 _TIME = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "µs": 1e-6, "ns": 1e-9}
-_FORMAT_KEYS = ("name", "delimiter", "decimal", "skip_rows", "header", "sample_rate", "rate_hz", "frame")
+_FORMAT_KEYS = ("name", "delimiter", "decimal", "skip_rows", "header", "sample_rate", "rate_hz", "frame", "seq_modulus")
 _UNIT_KEYS = ("time", "gyr", "acc", "mag", "temp")
-_FIELDS = {"t": 1, "gyr": 3, "acc": 3, "mag": 3, "temp": 1, "quat": 4, "eval_mask": 1}
+_FIELDS = {"t": 1, "gyr": 3, "acc": 3, "mag": 3, "temp": 1, "quat": 4, "eval_mask": 1, "seq": 1}
 
 
 @dataclass(frozen=True)
@@ -91,6 +96,7 @@ class CsvFormat:
     sample_rate: float | None = None
     frame: str = "enu"
     decimal: str = "."  # "," for decimal commas (1,5); then the delimiter is not ","
+    seq_modulus: int | None = None  # where the sample counter wraps (None: inferred)
     columns: dict[str, list[Any]] = field(default_factory=dict)
     units: dict[str, str] = field(default_factory=dict)
     optional: frozenset[str] = frozenset()  # fields used only if all their columns are present
@@ -109,10 +115,11 @@ DEFAULT_FORMAT = CsvFormat(
         "temp": ["temp"],
         "quat": ["qw", "qx", "qy", "qz"],
         "eval_mask": ["eval_mask"],
+        "seq": ["seq"],
     },
     units={"time": "s", "gyr": "rad/s", "acc": "m/s2", "mag": "uT", "temp": "C"},
-    optional=frozenset({"mag", "temp", "quat", "eval_mask"}),
-    alternatives={"eval_mask": [["mask"]]},
+    optional=frozenset({"mag", "temp", "quat", "eval_mask", "seq"}),
+    alternatives={"eval_mask": [["mask"]], "seq": [["counter"]]},
 )
 
 
@@ -178,6 +185,12 @@ def mapping_from_dict(d: Mapping[str, Any], source: str = "mapping") -> CsvForma
         raise RecordingError(f"{source}: format.decimal = {decimal!r}: must be \".\" or \",\"")
     if decimal == "," and delim == ",":
         raise RecordingError(f"{source}: format.decimal = \",\" needs another delimiter (e.g. delimiter = \";\")")
+    mod = fmt.get("seq_modulus")
+    if mod is not None and (isinstance(mod, bool) or not isinstance(mod, int) or mod < 2):
+        raise RecordingError(f"{source}: format.seq_modulus = {mod!r}: must be a whole number >= 2 (where the "
+                             "sample counter wraps, e.g. 256 for an 8-bit counter)")
+    if mod is not None and "seq" not in cols:
+        raise RecordingError(f"{source}: format.seq_modulus is given but columns.seq (the sample counter) is not")
     if ("t" not in cols or units.get("time") == "samples") and sr is None:
         raise RecordingError(f"{source}: without a time column in seconds, format.sample_rate (Hz) is needed")
     for key, table in (("gyr", _GYR), ("acc", _ACC), ("time", {**_TIME, "samples": 1.0})):
@@ -196,6 +209,7 @@ def mapping_from_dict(d: Mapping[str, Any], source: str = "mapping") -> CsvForma
         header=header,
         sample_rate=None if sr is None else float(sr),
         frame=str(fmt.get("frame", "enu")),
+        seq_modulus=None if mod is None else int(mod),
         columns=cols,
         units={"time": "s", "gyr": "rad/s", "acc": "m/s2", "mag": "uT", "temp": "C", **units},
     )
@@ -512,8 +526,21 @@ def load_csv(path: str | Path, mapping: str | Path | CsvFormat | Mapping | None 
             k = int(np.flatnonzero(~np.isfinite(m))[0])
             raise RecordingError(f"{path}: line {line_no[k]}: empty or NaN value in column {names_of['eval_mask'][0]}")
         mask = m != 0
+    extras = {"format": fmt.name}
+    if "seq" in vals:  # the sensor's sample counter: the clock of acs_jax.io.retime.counter_clock
+        from acs_jax.io.retime import CounterError, unwrap_counter
+
+        seq = vals["seq"][:, 0]
+        try:
+            unwrap_counter(seq, fmt.seq_modulus)
+        except CounterError as e:
+            where = "" if e.row is None else f"line {line_no[e.row]}: "
+            raise RecordingError(f"{path}: {where}column {names_of['seq'][0]} (the sample counter): {e.reason}") from None
+        extras["seq"] = seq
+        if fmt.seq_modulus is not None:
+            extras["seq_modulus"] = fmt.seq_modulus
     rec = Recording(t=t, gyr=gyr, acc=acc, mag=mag, temp=temp, quat_ref=quat, eval_mask=mask, name=path.stem,
-                    frame=fmt.frame, source=str(path), extras={"format": fmt.name})
+                    frame=fmt.frame, source=str(path), extras=extras)
     if validate:
         cols = {"t": names_of.get("t", ["t"]), **{f: names_of[f] for f in ("gyr", "acc", "mag", "temp") if f in names_of}}
         declared = {"gyr": u["gyr"], "acc": u["acc"], "mag": u["mag"]}
@@ -539,6 +566,11 @@ def save_csv(rec: Recording, path: str | Path) -> None:
         parts.append(rec.quat_ref)
     data = np.concatenate([np.asarray(p, dtype=np.float64) for p in parts], axis=1)
     fmt = ["%.17g"] * data.shape[1]
+    seq = rec.extras.get("seq")
+    if seq is not None and len(seq) == rec.n:  # the sensor's sample counter, as read
+        cols += ["seq"]
+        data = np.concatenate([data, np.asarray(seq, np.float64)[:, None]], axis=1)
+        fmt.append("%d")
     if rec.eval_mask is not None:
         cols += ["eval_mask"]
         data = np.concatenate([data, rec.eval_mask[:, None].astype(np.float64)], axis=1)

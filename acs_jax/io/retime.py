@@ -68,6 +68,13 @@ on 16 files, within 0.005 on 41 and lower on one (V_500 S3 LSM9DS0, 0.872 → 0.
 −0.049 s with step 1a alone). The stamps' delays reach 1.5 s: the link delivers a backlog of
 the samples taken before the log began, 2.5 ms apart.
 
+**A sample counter** (:func:`counter_clock`; a CSV ``seq`` column, ``extras["seq"]``): where the
+sensor numbers its samples, nothing has to be inferred. With the counter unwrapped to an
+increasing index ``c_i`` (:func:`unwrap_counter`; a step of ``k`` is ``k − 1`` samples lost),
+``τ_i = a + T c_i`` with ``(a, T)`` the lower support line of ``(c_i, t_i)`` over the whole
+recording; exact inside stalls too (synthetic, 10 % lost: every sample within 0.1 period, where
+steps 1–2 are several periods off inside stalls).
+
 A clean stream (steady stamps with jitter) is not bursty and is left alone by the command
 line's ``--time-base auto``; :func:`steady_clock` itself would move it by at most the jitter.
 """
@@ -79,7 +86,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 __all__ = ["SteadyClock", "steady_clock", "steady_period", "support_slope", "block_hulls", "retime", "apply_time_base", "check_time_base", "clock_extras", "retime_note",
-           "lost_samples", "TIME_BASES", "WINDOW_S", "PERIOD_BLOCK_S"]
+           "lost_samples", "counter_clock", "unwrap_counter", "CounterError", "TIME_BASES", "WINDOW_S", "PERIOD_BLOCK_S"]
 
 WINDOW_S = 2.0  # s, forward window of the sample-time bound (longer than the longest stall)
 PERIOD_BLOCK_S = 1.0  # s, blocks of the period estimate (short: most blocks hold no lost sample)
@@ -100,13 +107,16 @@ TIME_BASES = ("auto", "stamps", "steady")
 @dataclass(frozen=True)
 class SteadyClock:
     """:func:`steady_clock`'s result: sample times ``t`` (s), the period ``period_s`` and the
-    receive delays ``delay`` (s, ``t_in − t``; ≥ 0 but where step 3 moved a time), and the
-    forward window ``window_s`` it used."""
+    receive delays ``delay`` (s, ``t_in − t``; ≥ 0 but where step 3 moved a time), the
+    forward window ``window_s`` it used (0 for a counter clock), the method and, from a
+    sample counter, the samples lost."""
 
     t: np.ndarray
     period_s: float
     delay: np.ndarray
     window_s: float
+    method: str = "steady"  # "steady" (from the stamps alone) or "counter" (from a sample counter)
+    lost: int | None = None  # samples lost, where a sample counter says so
 
 
 def _lower_hull(y: np.ndarray) -> np.ndarray:
@@ -233,6 +243,84 @@ def steady_clock(t, window_s: float = WINDOW_S, period_block_s: float = PERIOD_B
     return SteadyClock(t=tau, period_s=T, delay=t - tau, window_s=float(window_s))
 
 
+class CounterError(ValueError):
+    """A sample counter that is not one: ``row`` (0-based) and ``reason`` say where and why."""
+
+    def __init__(self, row: int | None, reason: str):
+        super().__init__(f"sample counter: {'' if row is None else f'row {row}: '}{reason}")
+        self.row, self.reason = row, reason
+
+
+def unwrap_counter(seq, modulus: int | None = None) -> np.ndarray:
+    """A sample counter as an increasing sample index from 0: each step ``(c_{i+1} − c_i) mod M``
+    (``M`` = ``modulus``; else, where the counter wraps, the least power of 2 or of 10 above its
+    largest count: 256 for 0…255, 1000 for 0…999). A step of 0 mod ``M`` (a repeated count) or a non-integer count is a ValueError
+    naming the row; a step of ``k > 1`` is ``k − 1`` samples lost."""
+    c = np.asarray(seq, np.float64)
+    if c.ndim != 1 or c.size < 2:
+        raise CounterError(None, f"needs a 1-D array of at least 2 values, got shape {c.shape}")
+    bad = np.flatnonzero(~np.isfinite(c) | (c < 0) | (c != np.round(c)))
+    if bad.size:
+        raise CounterError(int(bad[0]), f"{float(c[bad[0]]):g} is not a count (an integer >= 0)")
+    c = c.astype(np.int64)
+    d = np.diff(c)
+    if modulus is None and np.any(d <= 0):  # it wraps: at the least power of 2 or of 10 above its largest count
+        top = int(c.max()) + 1
+        modulus = min(int(2 ** np.ceil(np.log2(top))), int(10 ** np.ceil(np.log10(top))))
+    elif modulus is not None and modulus <= c.max():
+        k = int(np.argmax(c))
+        raise CounterError(k, f"the count {int(c[k])} is not below the modulus {modulus}")
+    if modulus:
+        d = np.mod(d, int(modulus))
+    rep = np.flatnonzero(d <= 0)
+    if rep.size:
+        k = int(rep[0]) + 1
+        raise CounterError(k, f"repeats or goes back to the count before it ({int(c[k - 1])} -> {int(c[k])}"
+                              f"{f', modulus {modulus}' if modulus else ''})")
+    return np.concatenate([[0], np.cumsum(d)])
+
+
+def _support_line(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
+    """``(a, b)`` of the line under every point ``(x_i, y_i)`` (``x`` increasing) with the
+    least total gap: the lower convex hull's edge that spans the mean ``x``."""
+    h: list[int] = []
+    for k in range(len(x)):
+        while len(h) >= 2:
+            i, j = h[-2], h[-1]
+            if (y[j] - y[i]) * (x[k] - x[i]) >= (y[k] - y[i]) * (x[j] - x[i]):
+                h.pop()
+            else:
+                break
+        h.append(k)
+    hx = x[np.asarray(h)]
+    e = int(np.clip(np.searchsorted(hx, float(np.mean(x))), 1, len(h) - 1))
+    i, j = h[e - 1], h[e]
+    b = (y[j] - y[i]) / (x[j] - x[i])
+    return float(y[i] - b * x[i]), float(b)
+
+
+def counter_clock(t, seq, modulus: int | None = None) -> SteadyClock:
+    """Sample times from receive times ``t`` (s) and the sensor's own sample counter ``seq``
+    (:func:`unwrap_counter`): ``τ_i = a + T c_i`` with ``(a, T)`` the lower support line of
+    the points ``(c_i, t_i)`` over the whole recording (delays ``t_i − τ_i ≥ 0``, the least in
+    total). Exact wherever samples at both ends of the hull edge arrived without delay: no
+    lost sample has to be inferred (steps 1–2 of the module docstring are not needed)."""
+    t = np.asarray(t, np.float64)
+    if t.ndim != 1 or t.size < 3 or np.size(seq) != t.size:
+        raise ValueError(f"counter_clock needs 1-D stamps and counts of the same length (>= 3), got {t.shape}, "
+                         f"{np.shape(seq)}")
+    if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+        raise ValueError("counter_clock needs finite, strictly increasing time stamps")
+    c = unwrap_counter(seq, modulus).astype(np.float64)
+    a, T = _support_line(c, t - t[0])
+    if not T > 0:
+        raise ValueError("sample counter: the stamps do not rise with the count (the lower support line is flat)")
+    tau = t[0] + a + T * c
+    tau = tau + min(float(np.min(t - tau)), 0.0)  # τ ≤ t everywhere (float rounding)
+    return SteadyClock(t=tau, period_s=T, delay=t - tau, window_s=0.0, method="counter",
+                       lost=int(c[-1] - (c.size - 1)))
+
+
 def check_time_base(time_base: str) -> str:
     """``time_base`` if it is one of :data:`TIME_BASES`, else a ValueError naming them."""
     if time_base not in TIME_BASES:
@@ -254,8 +342,8 @@ def clock_extras(c: SteadyClock, stamps) -> dict:
     delays, window, and the samples lost: sample periods of the span with no row) and
     ``t_stamps`` (the stamps as read)."""
     n = c.t.size
-    lost = lost_samples(c.t, c.period_s)
-    info = {"method": "steady", "period_s": c.period_s, "delay_mean_s": float(np.mean(c.delay)),
+    lost = lost_samples(c.t, c.period_s) if c.lost is None else c.lost
+    info = {"method": c.method, "period_s": c.period_s, "delay_mean_s": float(np.mean(c.delay)),
             "delay_max_s": float(np.max(c.delay)), "window_s": c.window_s, "lost_samples": lost,
             "lost_fraction": lost / (n - 1 + lost)}
     return {"time_base": info, "t_stamps": np.asarray(stamps, np.float64)}
@@ -265,7 +353,8 @@ def apply_time_base(rec, time_base: str = "auto"):
     """``rec`` as ``time_base`` asks: ``"stamps"`` as it is, ``"steady"`` re-timed
     (:func:`retime`), ``"auto"`` re-timed when its stamps arrive in bursts
     (:func:`acs_jax.io.validate.time_base_bursts`). A recording its loader already re-timed
-    (``extras["time_base"]``) is returned as it is."""
+    (``extras["time_base"]``) is returned as it is. Where the recording carries a sample
+    counter (``extras["seq"]``, a CSV ``seq`` column) the clock comes from it."""
     from acs_jax.io.validate import time_base_bursts
 
     if check_time_base(time_base) == "stamps" or "time_base" in rec.extras or rec.n < 3:
@@ -276,13 +365,18 @@ def apply_time_base(rec, time_base: str = "auto"):
 
 
 def retime(rec, window_s: float = WINDOW_S):
-    """``rec`` on its steady clock (:func:`steady_clock`): the rows keep their data, the time
+    """``rec`` on its steady clock (:func:`steady_clock`, or :func:`counter_clock` where
+    ``extras["seq"]`` holds the sensor's sample counter): the rows keep their data, the time
     stamps become sample times (starting where the first did), ``extras["t_stamps"]`` keeps
     the stamps as read (``acs-jax estimate`` writes its rows at them), ``extras["time_base"]``
     says what was done and ``extras["warnings"]`` gets a line a user sees."""
     from acs_jax.io.validate import BURST_WARNING, add_warning
 
-    c = steady_clock(rec.t, window_s)
+    seq = rec.extras.get("seq")
+    if seq is not None:
+        c = counter_clock(rec.t, seq, rec.extras.get("seq_modulus"))
+    else:
+        c = steady_clock(rec.t, window_s)
     t = c.t - c.t[0] + float(rec.t[0])
     new = clock_extras(c, rec.t)
     kept = [w for w in rec.extras.get("warnings", ()) if BURST_WARNING not in w]  # answered by the re-timing
@@ -295,6 +389,7 @@ def retime_note(where: str, info: dict) -> str:
     """The line a user sees about a re-timing (``info``: :func:`clock_extras`'s ``time_base``)."""
     lost = info.get("lost_samples", 0)
     gaps = f"; {lost} samples lost ({100 * info['lost_fraction']:.1f} %)" if lost else ""
-    return (f"{where}: re-timed on a steady sample clock of {1e3 * info['period_s']:.2f} ms "
+    how = " (from its sample counter)" if info.get("method") == "counter" else ""
+    return (f"{where}: re-timed on a steady sample clock{how} of {1e3 * info['period_s']:.2f} ms "
             f"({1.0 / info['period_s']:.1f} Hz; receive delays mean {1e3 * info['delay_mean_s']:.0f} ms, max "
             f"{1e3 * info['delay_max_s']:.0f} ms{gaps}); --time-base stamps keeps the stamps as they are")

@@ -121,8 +121,9 @@ def drop_duplicate_timestamps(rec: Recording) -> tuple[Recording, int]:
         return None if a is None else np.asarray(a)[keep]
     out = rec.replace(t=t[keep], gyr=rec.gyr[keep], acc=rec.acc[keep], mag=cut(rec.mag), temp=cut(rec.temp),
                       quat_ref=cut(rec.quat_ref), eval_mask=cut(rec.eval_mask), extras=dict(rec.extras))
-    if "rows" in rec.extras:
-        out.extras["rows"] = np.asarray(rec.extras["rows"])[keep]
+    for key in ("rows", "seq"):  # per-sample extras: the file's row numbers, the sample counter
+        if key in rec.extras:
+            out.extras[key] = np.asarray(rec.extras[key])[keep]
     return out, k
 
 
@@ -198,7 +199,7 @@ def _check_time_base(rec, where):
                          f"{BURST_SHORT:g} x the mean sample period of {1e3 * b['period_s']:.1f} ms, the longest is "
                          f"{1e3 * b['max_s']:.0f} ms): they look like receive times, not sample times; the gyro is "
                          "integrated over each step, so a turn inside a burst is under-counted. Use the sensor's own "
-                         "time stamps if the log has them, or --time-base steady (the default 'auto' re-times such "
+                         "time stamps or sample counter (a CSV seq column) if the log has them, or --time-base steady (the default 'auto' re-times such "
                          "stamps on a steady sample clock: acs_jax.io.retime)")
 
 
