@@ -119,14 +119,16 @@ class SteadyClock:
     lost: int | None = None  # samples lost, where a sample counter says so
 
 
-def _lower_hull(y: np.ndarray) -> np.ndarray:
-    """Indices of the lower convex hull of the points ``(i, y_i)`` (monotone chain)."""
+def _lower_hull(y: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
+    """Indices of the lower convex hull of the points ``(x_i, y_i)`` (``x`` increasing; the
+    row index when None; monotone chain)."""
+    xs = range(len(y)) if x is None else x
     h: list[int] = []
     for k in range(len(y)):
         while len(h) >= 2:
             i, j = h[-2], h[-1]
             # drop j when it lies on or above the chord i→k
-            if (y[j] - y[i]) * (k - i) >= (y[k] - y[i]) * (j - i):
+            if (y[j] - y[i]) * (xs[k] - xs[i]) >= (y[k] - y[i]) * (xs[j] - xs[i]):
                 h.pop()
             else:
                 break
@@ -283,16 +285,8 @@ def unwrap_counter(seq, modulus: int | None = None) -> np.ndarray:
 def _support_line(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
     """``(a, b)`` of the line under every point ``(x_i, y_i)`` (``x`` increasing) with the
     least total gap: the lower convex hull's edge that spans the mean ``x``."""
-    h: list[int] = []
-    for k in range(len(x)):
-        while len(h) >= 2:
-            i, j = h[-2], h[-1]
-            if (y[j] - y[i]) * (x[k] - x[i]) >= (y[k] - y[i]) * (x[j] - x[i]):
-                h.pop()
-            else:
-                break
-        h.append(k)
-    hx = x[np.asarray(h)]
+    h = _lower_hull(y, x)
+    hx = x[h]
     e = int(np.clip(np.searchsorted(hx, float(np.mean(x))), 1, len(h) - 1))
     i, j = h[e - 1], h[e]
     b = (y[j] - y[i]) / (x[j] - x[i])
