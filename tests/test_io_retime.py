@@ -296,8 +296,16 @@ def test_csv_with_a_counter_column_is_retimed_from_it(tmp_path):
     rows[10] = ",".join(cells)
     bad = tmp_path / "bad.csv"
     bad.write_text("\n".join([head] + rows) + "\n")
+    # in the default layout a seq column that is no counter is left out, with a warning naming
+    # the line (the stamps' own clock is used); a mapping that declares it a counter refuses it
+    got = load_recording(bad)
+    assert "seq" not in got.extras and got.extras["time_base"]["method"] == "steady"
+    assert any("line 12: column seq (the sample counter): repeats" in w and "ignored" in w
+               for w in got.extras["warnings"])
+    m = tmp_path / "m.toml"
+    m.write_text('[columns]\nt = "t"\ngyr = ["gyr_x", "gyr_y", "gyr_z"]\nacc = ["acc_x", "acc_y", "acc_z"]\nseq = "seq"\n')
     with pytest.raises(RecordingError, match=r"line 12: column seq \(the sample counter\): repeats"):
-        load_recording(bad)
+        load_recording(bad, format=str(m))
 
 
 def test_api_estimate_takes_a_sample_counter(capsys):

@@ -11,7 +11,9 @@ in s, rad/s, m/s², µT, °C; ``qw..qz`` a reference orientation body→ENU; ``e
 (integers, wrapping at the least power of 2 or 10 above the largest, or at
 ``format.seq_modulus``): where the stamps are receive times that arrive in bursts, the
 re-timing takes the sample clock from it (:func:`acs_jax.io.retime.counter_clock`: exact, lost
-samples included). Optional groups must be complete (all three ``mag_*``,
+samples included). A ``seq`` column of the default layout that is no counter (a count that
+repeats or goes back) is left out with a warning naming the line; one a mapping declares is a
+file error. Optional groups must be complete (all three ``mag_*``,
 all four ``q*``). Lines starting with ``#`` and blank lines are skipped. An empty
 reference cell (or ``nan``) is a missing reference sample; empty sensor cells are errors.
 
@@ -535,10 +537,16 @@ def load_csv(path: str | Path, mapping: str | Path | CsvFormat | Mapping | None 
             unwrap_counter(seq, fmt.seq_modulus)
         except CounterError as e:
             where = "" if e.row is None else f"line {line_no[e.row]}: "
-            raise RecordingError(f"{path}: {where}column {names_of['seq'][0]} (the sample counter): {e.reason}") from None
-        extras["seq"] = seq
-        if fmt.seq_modulus is not None:
-            extras["seq_modulus"] = fmt.seq_modulus
+            msg = f"{path}: {where}column {names_of['seq'][0]} (the sample counter): {e.reason}"
+            if "seq" in fmt.optional:  # the default layout: a column that happens to be called seq
+                extras["warnings"] = [f"{msg}; not a sample counter, ignored"]
+                seq = None
+            else:  # a mapping declared it a counter: a file error
+                raise RecordingError(msg) from None
+        if seq is not None:
+            extras["seq"] = seq
+            if fmt.seq_modulus is not None:
+                extras["seq_modulus"] = fmt.seq_modulus
     rec = Recording(t=t, gyr=gyr, acc=acc, mag=mag, temp=temp, quat_ref=quat, eval_mask=mask, name=path.stem,
                     frame=fmt.frame, source=str(path), extras=extras)
     if validate:
