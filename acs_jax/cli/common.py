@@ -43,6 +43,14 @@ def add_data_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--repair-timestamps", action="store_true",
                    help="drop samples whose time stamp repeats the previous one (e.g. millisecond rounding), with a "
                         "warning and a count, instead of refusing the file")
+    add_time_base_option(p)
+    p.add_argument("--max-gap", metavar="SECONDS", type=float, default=None,
+                   help="longest accepted step between time stamps (default: max(1 s, 50 x the median step)); "
+                        "longer gaps are refused (see --on-gap)")
+
+
+def add_time_base_option(p: argparse.ArgumentParser, also: str = "") -> None:
+    """``--time-base auto|stamps|steady`` (:mod:`acs_jax.io.retime`); ``also`` ends the help."""
     from acs_jax.io.retime import TIME_BASES
 
     p.add_argument("--time-base", choices=TIME_BASES, default="auto",
@@ -50,10 +58,7 @@ def add_data_options(p: argparse.ArgumentParser) -> None:
                         "steps far shorter than the sample period, then a stall) under-count the turns inside a "
                         "burst. auto (default): re-time such stamps on a steady sample clock (acs_jax.io.retime; from the "
                         "sensor's sample counter where the file has one, a CSV seq column), with a note; steady: "
-                        "always; stamps: use the stamps as they are")
-    p.add_argument("--max-gap", metavar="SECONDS", type=float, default=None,
-                   help="longest accepted step between time stamps (default: max(1 s, 50 x the median step)); "
-                        "longer gaps are refused (see --on-gap)")
+                        f"always; stamps: use the stamps as they are{also}")
 
 
 def add_gap_option(p: argparse.ArgumentParser) -> None:

@@ -108,11 +108,9 @@ def register(subparsers) -> None:
                    help="other methods' RMSE: {recording: {peer_name: {total, heading, inclination}}} in degrees")
     p.add_argument("--imu-topic", default=None, help="MCAP input: the IMU topic (default: the only one)")
     p.add_argument("--mag-topic", default=None, help="MCAP input: the magnetometer topic (default: the one in the IMU's frame; '' for none)")
-    from acs_jax.io.retime import TIME_BASES
+    from acs_jax.cli.common import add_time_base_option
 
-    p.add_argument("--time-base", choices=TIME_BASES, default="auto",
-                   help="auto: re-time time stamps that arrive in bursts on a steady sample clock (the report then "
-                        "shows the period, the samples lost and the receive delays); steady: always; stamps: never")
+    add_time_base_option(p, " (a re-timed recording's report shows its period, samples lost and receive delays)")
     p.add_argument("--title", default="acs_jax attitude report", help="title of index.md")
     p.add_argument("--backend", choices=("auto", "c", "jax"), default="auto",
                    help="filter implementation: c (compiled C filter), jax, auto (c when a C compiler is found)")

@@ -142,9 +142,15 @@ def support_slope(t: np.ndarray) -> float:
     return _hull_slope(y, _lower_hull(y))
 
 
+def _spanning_edge(hx: np.ndarray, mid: float) -> int:
+    """Position ``e`` of the lower hull's edge ``(h[e − 1], h[e])`` that spans ``mid`` (``hx``:
+    the hull vertices' abscissae): the support line with the least total gap to the points."""
+    return int(np.clip(np.searchsorted(hx, mid), 1, len(hx) - 1))
+
+
 def _hull_slope(y: np.ndarray, h: np.ndarray) -> float:
     """Slope of the lower hull ``h`` of ``(i, y_i)`` at the mean index."""
-    e = int(np.clip(np.searchsorted(h, 0.5 * (len(y) - 1)), 1, len(h) - 1))
+    e = _spanning_edge(h, 0.5 * (len(y) - 1))
     a, b = h[e - 1], h[e]
     return float((y[b] - y[a]) / (b - a))
 
@@ -223,14 +229,21 @@ def steady_period(t: np.ndarray, block_s: float = PERIOD_BLOCK_S) -> float:
         lim *= 2.0
 
 
+def _stamps(t, who: str) -> np.ndarray:
+    """``t`` as float64 if it is a 1-D array of at least 3 finite, strictly increasing stamps,
+    else a ValueError naming ``who``."""
+    t = np.asarray(t, np.float64)
+    if t.ndim != 1 or t.size < 3:
+        raise ValueError(f"{who} needs a 1-D array of at least 3 time stamps, got shape {t.shape}")
+    if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+        raise ValueError(f"{who} needs finite, strictly increasing time stamps")
+    return t
+
+
 def steady_clock(t, window_s: float = WINDOW_S, period_block_s: float = PERIOD_BLOCK_S) -> SteadyClock:
     """Sample times of a steadily sampled stream from its receive times ``t`` (s, increasing);
     see the module docstring. Needs at least 3 samples."""
-    t = np.asarray(t, np.float64)
-    if t.ndim != 1 or t.size < 3:
-        raise ValueError(f"steady_clock needs a 1-D array of at least 3 time stamps, got shape {t.shape}")
-    if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
-        raise ValueError("steady_clock needs finite, strictly increasing time stamps")
+    t = _stamps(t, "steady_clock")
     if not window_s > 0 or not period_block_s > 0:
         raise ValueError(f"window_s and period_block_s must be > 0, got {window_s}, {period_block_s}")
     T = steady_period(t, period_block_s)
@@ -286,8 +299,7 @@ def _support_line(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
     """``(a, b)`` of the line under every point ``(x_i, y_i)`` (``x`` increasing) with the
     least total gap: the lower convex hull's edge that spans the mean ``x``."""
     h = _lower_hull(y, x)
-    hx = x[h]
-    e = int(np.clip(np.searchsorted(hx, float(np.mean(x))), 1, len(h) - 1))
+    e = _spanning_edge(x[h], float(np.mean(x)))
     i, j = h[e - 1], h[e]
     b = (y[j] - y[i]) / (x[j] - x[i])
     return float(y[i] - b * x[i]), float(b)
@@ -299,12 +311,9 @@ def counter_clock(t, seq, modulus: int | None = None) -> SteadyClock:
     the points ``(c_i, t_i)`` over the whole recording (delays ``t_i − τ_i ≥ 0``, the least in
     total). Exact wherever samples at both ends of the hull edge arrived without delay: no
     lost sample has to be inferred (steps 1–2 of the module docstring are not needed)."""
-    t = np.asarray(t, np.float64)
-    if t.ndim != 1 or t.size < 3 or np.size(seq) != t.size:
-        raise ValueError(f"counter_clock needs 1-D stamps and counts of the same length (>= 3), got {t.shape}, "
-                         f"{np.shape(seq)}")
-    if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
-        raise ValueError("counter_clock needs finite, strictly increasing time stamps")
+    t = _stamps(t, "counter_clock")
+    if np.size(seq) != t.size:
+        raise ValueError(f"counter_clock needs as many counts as stamps, got {np.size(seq)} and {t.size}")
     c = unwrap_counter(seq, modulus).astype(np.float64)
     a, T = _support_line(c, t - t[0])
     if not T > 0:

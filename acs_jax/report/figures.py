@@ -11,7 +11,6 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from acs_jax.atomic import atomic_path  # noqa: E402
-from acs_jax.io.retime import lost_samples  # noqa: E402
 from acs_jax.report.evaluate import Evaluation  # noqa: E402
 
 __all__ = ["plot_attitude", "plot_error", "plot_peers", "plot_time_base", "METRICS"]
@@ -107,10 +106,11 @@ def plot_peers(table: dict[str, dict[str, dict[str, float]]], path: Path) -> Pat
     return _save(fig, path)
 
 
-def plot_time_base(t: np.ndarray, t_stamps: np.ndarray, period_s: float, name: str, path: Path) -> Path:
+def plot_time_base(t: np.ndarray, t_stamps: np.ndarray, period_s: float, lost: int, name: str, path: Path) -> Path:
     """A re-timed recording (:mod:`acs_jax.io.retime`): top, each row's receive delay (stamp −
     sample time, ms) against its sample time; bottom, the steps between sample times in
-    periods (1: steady; 2, 3, …: samples lost; ¼: the least step, a backlog left bunched)."""
+    periods (1: steady; 2, 3, …: samples lost; ¼: the least step, a backlog left bunched);
+    ``lost`` the re-timing's count of lost samples (``extras["time_base"]["lost_samples"]``)."""
     t = np.asarray(t, np.float64)
     ts = np.asarray(t_stamps, np.float64)
     t0 = t - t[0]
@@ -122,7 +122,6 @@ def plot_time_base(t: np.ndarray, t_stamps: np.ndarray, period_s: float, name: s
     a.plot(t0[s], delay[s], color="tab:blue", lw=0.7)
     a.set_ylabel("receive delay [ms]")
     a.grid(alpha=0.3)
-    lost = lost_samples(t, period_s)
     a.set_title(f"{name}: re-timed on a steady clock of {1e3 * period_s:.2f} ms ({lost} samples lost)")
     b.plot(t0[1:][s], steps[s], ".", ms=2, color="k")
     b.set_ylabel("step [periods]")

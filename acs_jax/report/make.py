@@ -86,8 +86,8 @@ def make_report(recordings: Sequence[Recording], estimates: Sequence | Mapping, 
             f["error"] = plot_error(ev, out_dir / f"{slug}_error.png").name
         tb = rec.extras.get("time_base")
         if tb and rec.extras.get("t_stamps") is not None and len(rec.extras["t_stamps"]) == rec.n:
-            f["time_base"] = plot_time_base(rec.t, rec.extras["t_stamps"], tb["period_s"], ev.name,
-                                            out_dir / f"{slug}_time_base.png").name
+            f["time_base"] = plot_time_base(rec.t, rec.extras["t_stamps"], tb["period_s"], tb.get("lost_samples", 0),
+                                            ev.name, out_dir / f"{slug}_time_base.png").name
         figs.append(f)
 
     peer_table = None
