@@ -198,3 +198,48 @@ def test_bmm150_noise_is_the_datasheet_per_sample_rms_at_any_rate(rate):
     rest = rec.mag[: int(2.5 * rate)]  # the scenarios rest for their first 3 s
     rms = float(np.sqrt(np.mean(np.var(rest, axis=0))))
     assert 0.5 < rms < 0.72, f"{rate:.0f} Hz: {rms:.2f} µT rms per sample, datasheet 0.6 µT"
+
+
+def _sine_turn(seconds=5.0, sim_hz=600.0, w0=3.0, f=1.3):
+    """A rotation about the body z axis with rate ω(t) = w0 sin(2π f t) (rad/s), at ``sim_hz``:
+    the angle is w0 (1 − cos 2π f t)/(2π f) in closed form."""
+    from acs_jax.sim.ideal import IdealMotion
+
+    t = np.arange(int(seconds * sim_hz) + 1) / sim_hz
+    th = w0 * (1 - np.cos(2 * np.pi * f * t)) / (2 * np.pi * f)
+    q = np.column_stack([np.cos(th / 2), 0 * t, 0 * t, np.sin(th / 2)])
+    gyr = np.column_stack([0 * t, 0 * t, w0 * np.sin(2 * np.pi * f * t)])
+    acc = np.tile([0.0, 0.0, GRAVITY], (len(t), 1))
+    h = geomagnetic_field(50.0, 53.0, 0.0)
+    mag = np.column_stack([np.cos(th) * h[0] + np.sin(th) * h[1], -np.sin(th) * h[0] + np.cos(th) * h[1], np.full(len(t), h[2])])
+    return IdealMotion(t=t, quat=q, gyr=gyr, acc=acc, mag=mag, temp=np.full(len(t), 25.0), name="sine_turn", extras={}), (w0, f)
+
+
+@pytest.mark.parametrize("rate", [107.0, 90.0, 125.0, 40.0])
+def test_output_rate_that_does_not_divide_the_simulation_rate_samples_on_a_steady_clock(rate):
+    """At 107 Hz from a 600 Hz simulation, the samples are at exactly k/107 s and read the
+    analytic rate and attitude there (the nearest simulation sample was 5 or 6 steps apart:
+    a median rate of 100 or 120 Hz, and readings up to half a step off)."""
+    ideal, (w0, f) = _sine_turn()
+    rec = corrupt(nominal_unit(ideal_spec(rate)), ideal, jax.random.PRNGKey(0), rate_hz=rate)
+    k = np.arange(rec.n)
+    np.testing.assert_allclose(rec.t, k / rate, rtol=0, atol=1e-12)
+    assert abs(rec.sample_rate - rate) < 1e-6 * rate
+    # gyro: linear between 600 Hz samples of a 1.3 Hz sine, error ≤ w0 (2π f)² (1/600)²/8 ≈ 7e-5 rad/s
+    # (the nearest sample: up to w0 2π f / 1200 ≈ 0.02 rad/s)
+    np.testing.assert_allclose(rec.gyr[:, 2], w0 * np.sin(2 * np.pi * f * rec.t), atol=1e-4)
+    th = w0 * (1 - np.cos(2 * np.pi * f * rec.t)) / (2 * np.pi * f)
+    ang = 2 * np.arctan2(rec.quat_ref[:, 3], rec.quat_ref[:, 0])
+    np.testing.assert_allclose(ang, th, atol=1e-5)
+    np.testing.assert_allclose(np.linalg.norm(rec.quat_ref, axis=1), 1.0, atol=1e-12)
+    psi = np.arctan2(rec.mag[:, 0], rec.mag[:, 1])  # the field turns by −θ in the body frame
+    np.testing.assert_allclose(np.angle(np.exp(1j * (psi - th))), 0.0, atol=1e-4)
+
+
+def test_output_rate_that_divides_the_simulation_rate_takes_the_simulation_samples():
+    """At 100 Hz from 600 Hz every sixth simulation sample is read, exactly."""
+    ideal, _ = _sine_turn()
+    rec = corrupt(nominal_unit(ideal_spec(100.0)), ideal, jax.random.PRNGKey(0), rate_hz=100.0)
+    np.testing.assert_array_equal(rec.t, ideal.t[::6])
+    np.testing.assert_array_equal(rec.quat_ref, ideal.quat[::6])
+    np.testing.assert_allclose(rec.gyr, ideal.gyr[::6], atol=1e-6)

@@ -10,7 +10,8 @@ over units. For each triad (accelerometer, gyro, magnetometer), with true input 
                                                      constant term, as in calibration.model)
     y₃ = y₂ + N/√dt · ξ                             (white noise, density N)
     y₄ = LP(y₃)   y_k = a y_{k−1} + (1 − a) x_k,  a = exp(−2π f_c dt)   (analog anti-alias)
-    y₅ = y₄[k_out]                                  (sampling at the output data rate)
+    y₅ = y₄(t₀ + k/f_out)                            (sampling at the output data rate: at exact
+                                                     times, linear between simulation samples)
     y  = lsb · round(clip(y₅ + σ_adc ξ, −range, range) / lsb)   (saturation, quantisation)
 
 (the magnetometer has no temperature term: ``M`` is its soft iron, ``b`` its hard iron).
@@ -38,6 +39,7 @@ from acs_jax.sim.sensor_spec import SensorSpec, TriadSpec, load_sensor_preset
 __all__ = [
     "TriadErrors", "SensorErrors", "SensorModel", "draw_unit", "nominal_unit", "take_unit", "corrupt",
     "corrupt_arrays", "errors_to_calibration", "errors_to_extras", "errors_from_extras", "output_indices",
+    "output_samples",
     "load_sensor_preset", "lowpass",
 ]
 
@@ -187,10 +189,11 @@ def _convert(e: TriadErrors, y, z):
     return _quantise(jnp.clip(y, -e.range, e.range), e.lsb)
 
 
-def corrupt_arrays(errors: SensorErrors, gyr, acc, mag, temp, dt, key, idx):
+def corrupt_arrays(errors: SensorErrors, gyr, acc, mag, temp, dt, key, idx, frac=None):
     """The pure-JAX chain on arrays at the simulation rate (step ``dt``, s); returns the
-    readings ``(gyr, acc, mag, temp)`` at the output samples ``idx``. Differentiable in
-    ``errors``; ``jax.vmap`` over a batch of units."""
+    readings ``(gyr, acc, mag, temp)`` at the output samples ``idx`` (with ``frac``: at
+    ``idx + frac`` simulation steps, linear between samples ``idx`` and ``idx + 1``; see
+    :func:`output_samples`). Differentiable in ``errors``; ``jax.vmap`` over a batch of units."""
     k = jax.random.split(key, 2)
     zs = jax.random.normal(k[0], (gyr.shape[0], 18), gyr.dtype)
     zo = jax.random.normal(k[1], (idx.shape[0], 10), gyr.dtype)
@@ -199,11 +202,19 @@ def corrupt_arrays(errors: SensorErrors, gyr, acc, mag, temp, dt, key, idx):
     ya = _analog(errors.acc, acc, 0.0, dT, dt, zs[:, 6:12], True)
     ym = _analog(errors.mag, mag, 0.0, dT, dt, zs[:, 12:18], False)
     lp = lowpass(jnp.concatenate([yg, ya, ym], axis=1),
-                 jnp.concatenate([errors.gyr.lp_hz, errors.acc.lp_hz, errors.mag.lp_hz]), dt)[idx]
+                 jnp.concatenate([errors.gyr.lp_hz, errors.acc.lp_hz, errors.mag.lp_hz]), dt)
+    temp_o = temp[idx]
+    if frac is None:
+        lp = lp[idx]
+    else:  # the ADC samples between two simulation samples (frac = 0 gives sample idx exactly)
+        nxt = jnp.minimum(idx + 1, lp.shape[0] - 1)
+        f = frac[:, None].astype(lp.dtype)
+        lp = lp[idx] * (1.0 - f) + lp[nxt] * f
+        temp_o = temp_o * (1.0 - frac) + temp[nxt] * frac
     g = _convert(errors.gyr, lp[:, 0:3], zo[:, 0:3])
     a = _convert(errors.acc, lp[:, 3:6], zo[:, 3:6])
     m = _convert(errors.mag, lp[:, 6:9], zo[:, 6:9])
-    t = temp[idx] + errors.temp_offset + errors.temp_noise * zo[:, 9]
+    t = temp_o + errors.temp_offset + errors.temp_noise * zo[:, 9]
     return g, a, m, _quantise(t, errors.temp_lsb)
 
 
@@ -228,6 +239,49 @@ def output_indices(t: np.ndarray, rate_hz: float | None) -> np.ndarray:
     k = np.arange(int(np.floor(dur * rate_hz + 1e-9)) + 1)
     idx = np.round(k * fs / rate_hz).astype(np.int64)
     return np.unique(idx[idx < n])
+
+
+def output_samples(t: np.ndarray, rate_hz: float | None):
+    """Where the ADC samples at ``rate_hz``: ``(idx, frac, t_out)``, the exact times
+    ``t_out = t₀ + k / rate_hz`` (s, from ``t₀``; ``k = 0, 1, …`` while within the
+    simulation) and, for each, the simulation sample ``idx`` at or before it and the
+    fraction ``frac`` ∈ [0, 1) of the step to the next one.
+
+    A real ADC samples on a steady clock: at a rate that does not divide the simulation
+    rate (107 Hz from 600 Hz) the nearest simulation sample (:func:`output_indices`) would
+    put the samples 5 or 6 steps apart, a recording whose median rate is 100 or 120 Hz and
+    whose gyro a fixed-step peer integrates with the wrong step. ``frac`` is ``None`` where
+    every output time is a simulation sample (within 1e-6 of a step, the rate divides the
+    simulation rate); the samples are then those of :func:`output_indices`, exactly.
+    """
+    t = np.asarray(t, np.float64)
+    n = t.shape[0]
+    idx = output_indices(t, rate_hz)
+    if n < 2 or rate_hz is None or len(idx) == n:
+        return idx, None, t[idx] - t[0]
+    k = np.arange(int(np.floor((t[-1] - t[0]) * rate_hz + 1e-9)) + 1)
+    t_out = k / float(rate_hz)
+    pos = np.interp(t_out, t - t[0], np.arange(n, dtype=np.float64))  # fractional sample index
+    near = np.round(pos)
+    if np.all(np.abs(pos - near) < 1e-6):
+        return idx, None, t[idx] - t[0]
+    i0 = np.clip(np.floor(pos + 1e-6), 0, n - 1).astype(np.int64)
+    frac = np.clip(pos - i0, 0.0, None)
+    frac[frac < 1e-6] = 0.0
+    return i0, frac, t_out
+
+
+def _nlerp(q: np.ndarray, idx: np.ndarray, frac: np.ndarray | None) -> np.ndarray:
+    """Unit quaternions at ``idx + frac`` samples (normalised linear interpolation on the
+    short arc; ``q[idx]`` itself where ``frac`` is 0)."""
+    q0 = q[idx]
+    if frac is None:
+        return q0
+    q1 = q[np.minimum(idx + 1, q.shape[0] - 1)]
+    q1 = np.where(np.sum(q0 * q1, axis=1, keepdims=True) < 0, -q1, q1)
+    qi = q0 * (1.0 - frac[:, None]) + q1 * frac[:, None]
+    qi /= np.linalg.norm(qi, axis=1, keepdims=True)
+    return np.where((frac > 0)[:, None], qi, q0)
 
 
 def _remap_sections(extras: dict, idx: np.ndarray, n: int) -> dict:
@@ -267,15 +321,19 @@ def errors_from_extras(extras: dict, rate_hz: float = 100.0, name: str = "sensor
 def corrupt(errors: SensorErrors, ideal: IdealMotion, key, rate_hz: float | None = None) -> Recording:
     """A :class:`Recording` of ``ideal`` seen by the unit ``errors``.
 
-    ``rate_hz``: output data rate (default: the unit's ``rate_hz``); the ideal motion is
-    sampled at the nearest simulation sample. ``quat_ref`` is the truth; ``extras`` holds
+    ``rate_hz``: output data rate (default: the unit's ``rate_hz``); the readings are taken at
+    the exact times ``k / rate_hz`` (:func:`output_samples`: linear between simulation samples
+    where the rate does not divide the simulation rate; the truth ``quat_ref`` likewise, by
+    normalised linear interpolation; per-sample extras and ``eval_mask`` from the nearest
+    simulation sample). ``quat_ref`` is the truth; ``extras`` holds
     the ideal extras (``sections`` re-indexed to the output samples), the true error
     parameters (``err_*``, see :func:`errors_to_extras`) and ``sensor``, ``rate_hz``,
     ``sim_rate_hz``. Per-sample arrays in the ideal extras are sampled like the signals.
     """
     t = np.asarray(ideal.t, np.float64)
     rate = errors.rate_hz if rate_hz is None else float(rate_hz)
-    idx = output_indices(t, rate)
+    idx, frac, t_out = output_samples(t, rate)
+    near = idx if frac is None else np.minimum(idx + (frac >= 0.5), t.shape[0] - 1)  # per-sample extras
     dt = float(np.median(np.diff(t))) if t.shape[0] > 1 else 1.0 / rate
     # pad to power-of-two buckets (edge values), so runs of similar length share one compile
     n, m = t.shape[0], idx.shape[0]
@@ -286,21 +344,24 @@ def corrupt(errors: SensorErrors, ideal: IdealMotion, key, rate_hz: float | None
         return jnp.asarray(np.pad(x, [(0, nb - n)] + [(0, 0)] * (x.ndim - 1), mode="edge"))
 
     idx_p = jnp.asarray(np.pad(idx, (0, mb - m), mode="edge"))
+    frac_p = None if frac is None else jnp.asarray(np.pad(frac, (0, mb - m), mode="edge"), jnp.float32)
     g, a, m_, T = _corrupt_jit(errors, pad(ideal.gyr), pad(ideal.acc), pad(ideal.mag), pad(ideal.temp),
-                               jnp.asarray(dt, jnp.float32), key, idx_p)
+                               jnp.asarray(dt, jnp.float32), key, idx_p, frac_p)
     g, a, m_, T = g[:m], a[:m], m_[:m], T[:m]
-    ex = _remap_sections(ideal.extras, idx, t.shape[0])
+    ex = _remap_sections(ideal.extras, near, t.shape[0])
     ex.update(errors_to_extras(errors))
+    true_temp = np.asarray(ideal.temp, np.float64)
+    true_temp = true_temp[idx] if frac is None else np.interp(t_out, t - t[0], true_temp)
     ex.update({"sensor": errors.name, "rate_hz": rate, "sim_rate_hz": 1.0 / dt, "has_mag": errors.has_mag,
-               "true_temp": np.asarray(ideal.temp, np.float64)[idx]})
+               "true_temp": true_temp})
     return Recording(
-        t=t[idx] - t[0],
+        t=t_out,
         gyr=np.asarray(g, np.float64),
         acc=np.asarray(a, np.float64),
         mag=np.asarray(m_, np.float64) if errors.has_mag else None,
         temp=np.asarray(T, np.float64),
-        quat_ref=np.asarray(ideal.quat, np.float64)[idx],
-        eval_mask=None if ideal.eval_mask is None else np.asarray(ideal.eval_mask, bool)[idx],
+        quat_ref=_nlerp(np.asarray(ideal.quat, np.float64), idx, frac),
+        eval_mask=None if ideal.eval_mask is None else np.asarray(ideal.eval_mask, bool)[near],
         name=ideal.name,
         frame="enu",
         source=f"sim:{ideal.name}:{errors.name}",
