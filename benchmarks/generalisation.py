@@ -32,6 +32,10 @@ Groups:
   iron, the dipole field of :func:`acs_jax.sim.hexapod.convert.dipole_field_uT`): dipoles
   passing by, sustained ferrous surroundings, a step change of the field direction, a magnet
   that becomes attached to the body; at 50, 100 and 300 Hz, ``--seeds`` trials each.
+* **Simulated fast hand-moved sensor** (:mod:`acs_jax.sim.hand_motion`, since session 15):
+  turns of 40–110° in 0.3–0.8 s about a centre 0.05–0.4 m away (gyro 99th percentile ≈ 7 rad/s,
+  up to ≈ 11), in a clean field and in ferrous surroundings, at 40, 90, 107 and 125 Hz (the
+  rates of the issue's unseen recordings), ``--seeds`` trials each.
 
 Per group: mean over its trials of the 9D total, 9D heading and 6D inclination RMSE (deg;
 BROAD metric over the evaluation mask), and the worst trial's 9D heading RMSE divided by
@@ -256,8 +260,13 @@ from acs_jax.sim.disturbances import (  # noqa: E402  (moved to the library; the
 
 
 def sim_trials(quick: bool, seeds: int, seconds: float = 60.0):
-    """The benchmark's simulated trials: seeds 0 … ``seeds`` − 1 (only 0 with ``quick``), 50/100/300 Hz."""
-    return disturbance_recordings(range(1 if quick else seeds), (50.0, 100.0, 300.0), seconds)
+    """The benchmark's simulated trials: seeds 0 … ``seeds`` − 1 (only 0 with ``quick``): the
+    magnetic disturbances at 50/100/300 Hz, and the fast hand-moved sensor
+    (:mod:`acs_jax.sim.hand_motion`) at the issue's unseen rates, 40/90/107/125 Hz."""
+    from acs_jax.sim.hand_motion import HAND_RATES, hand_recordings
+
+    seeds = range(1 if quick else seeds)
+    return disturbance_recordings(seeds, (50.0, 100.0, 300.0), seconds) + hand_recordings(seeds, HAND_RATES, seconds)
 
 
 # ============================================================================ scoring

@@ -23,7 +23,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["SIM_HZ", "SIM_FIELD", "SCENARIOS", "RATES", "sim_ideal", "dipole_field_uT", "disturbance_recordings"]
+__all__ = ["SIM_HZ", "SIM_FIELD", "SCENARIOS", "RATES", "sim_ideal", "dipole_field_uT", "disturbance_recordings",
+           "smooth_noise"]
 
 SIM_HZ = 600.0
 SIM_FIELD = (50.0, 53.0, 0.0)  # µT, inclination, declination 0: magnetic north = the truth's north
@@ -54,9 +55,10 @@ def _motion(seconds: float, rng):
     return tr
 
 
-def _smooth_noise(n, rng, tau_s, dims=3):
-    """Zero-mean smooth random signal, unit RMS per axis (white noise through a two-pole low-pass)."""
-    a = np.exp(-1.0 / (tau_s * SIM_HZ))
+def smooth_noise(n, rng, tau_s, fs=SIM_HZ, dims=3):
+    """Zero-mean smooth random signal of ``n`` samples at ``fs`` Hz, unit RMS per axis (white
+    noise through a two-pole low-pass of time constant ``tau_s``)."""
+    a = np.exp(-1.0 / (tau_s * fs))
     x = rng.normal(size=(n, dims))
     for _ in range(2):
         y = np.empty_like(x)
@@ -100,7 +102,7 @@ def sim_ideal(kind: str, seconds: float, seed: int):
     elif kind == "ferrous_surroundings":
         # from 15 s to 45 s (of 60) inside a steel structure: a slowly varying offset of ~40 % of |h|
         w = np.clip((t - 0.25 * seconds) / 1.0, 0, 1) * np.clip((0.75 * seconds - t) / 1.0, 0, 1)
-        B = 0.4 * np.linalg.norm(h) / np.sqrt(3) * _smooth_noise(n, rng, 3.0) * w[:, None]
+        B = 0.4 * np.linalg.norm(h) / np.sqrt(3) * smooth_noise(n, rng, 3.0) * w[:, None]
     elif kind == "field_step":
         # at half time the horizontal field turns by 40° (norm and dip unchanged) and stays
         ang = np.radians(40.0) * rng.choice([-1, 1]) * (t >= 0.5 * seconds)

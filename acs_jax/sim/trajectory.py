@@ -163,8 +163,12 @@ class Trajectory:
         return self._append(_Seg(np.array([0.0, 0.0, 1.0]), z, z, z), name, info)
 
     def move(self, axis_body, angle_rad: float, seconds: float, name: str | None = None,
-             info: dict | None = None) -> "Trajectory":
-        """Minimum-jerk rotation by ``angle_rad`` about the body axis ``axis_body``."""
+             info: dict | None = None, lever_arm=None) -> "Trajectory":
+        """Minimum-jerk rotation by ``angle_rad`` about the body axis ``axis_body``.
+
+        ``lever_arm``: the sensor's position from the centre of rotation in the body frame
+        (m) during the move (a hand turning the sensor at the end of a forearm); it adds
+        ``α × r + ω × (ω × r)`` to the specific force. Elsewhere the lever arm is zero."""
         u = np.asarray(axis_body, float)
         u = u / np.linalg.norm(u)
         n = self._samples(seconds)
@@ -172,7 +176,7 @@ class Trajectory:
         s = np.arange(1, n + 1) / n
         f, f1, f2 = _mj(s)
         info = {"kind": "move", **(info or {})}
-        return self._append(_Seg(u, angle_rad * f, angle_rad * f1 / D, angle_rad * f2 / D**2), name, info)
+        return self._append(_Seg(u, angle_rad * f, angle_rad * f1 / D, angle_rad * f2 / D**2), name, info, lever_arm)
 
     def move_earth(self, axis_earth, angle_rad: float, seconds: float, name: str | None = None,
                    info: dict | None = None) -> "Trajectory":
@@ -180,14 +184,16 @@ class Trajectory:
         u = np_quat_rotate_inv(self._cur, np.asarray(axis_earth, float))
         return self.move(u, angle_rad, seconds, name, info)
 
-    def move_to(self, q_target, seconds: float, name: str | None = None, info: dict | None = None) -> "Trajectory":
-        """Minimum-jerk rotation (shortest, about one body axis) to ``q_target``."""
+    def move_to(self, q_target, seconds: float, name: str | None = None, info: dict | None = None,
+                lever_arm=None) -> "Trajectory":
+        """Minimum-jerk rotation (shortest, about one body axis) to ``q_target`` (``lever_arm``
+        as in :meth:`move`)."""
         qc = self._cur * np.array([1.0, -1.0, -1.0, -1.0])
         r = np_quat_log(np_quat_mul(qc, np.asarray(q_target, float)))
         ang = float(np.linalg.norm(r))
         if ang < 1e-12:
             return self.hold(seconds, name, info)
-        return self.move(r / ang, ang, seconds, name, info)
+        return self.move(r / ang, ang, seconds, name, info, lever_arm)
 
     def spin(self, axis_earth, rate_rad_s: float, seconds: float, ramp_s: float = 1.0, name: str | None = None,
              info: dict | None = None, lever_arm=None) -> "Trajectory":
