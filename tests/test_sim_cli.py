@@ -13,7 +13,7 @@ from acs_jax.config import CONFIG_DIR
 from acs_jax.io.npz import load_npz
 from acs_jax.sim.scenarios import list_scenarios
 
-MINE = ("acs_jax.sim.rigs", "acs_jax.sim.experiments")
+MINE = ("acs_jax.sim.rigs", "acs_jax.sim.experiments", "acs_jax.sim.disturbances", "acs_jax.sim.hand_motion")
 
 
 @pytest.fixture(scope="module")
@@ -32,7 +32,9 @@ def test_list_names_every_scenario(capsys):
     for s in list_scenarios():
         assert s.name in out
     for name in ("static", "six_position", "rate_table", "temperature_sweep", "multipose", "paper_static",
-                 "paper_roll_step", "paper_pitch_steps", "paper_centripetal", "paper_yaw"):
+                 "paper_roll_step", "paper_pitch_steps", "paper_centripetal", "paper_yaw",
+                 # the generalisation benchmark's simulated scenarios
+                 "dipoles_passing", "ferrous_surroundings", "field_step", "magnet_attached", "hand_clean", "hand_ferrous"):
         assert name in out
 
 
@@ -48,6 +50,21 @@ def test_every_scenario_runs_from_cli(name, small_preset, tmp_path):
     assert rec.extras["err_acc_M"].shape == (3, 3) and rec.extras["sensor"] == "nesl_ars"
     for _, a, b in rec.extras["sections"]:
         assert 0 <= a <= b <= rec.n
+
+
+def test_benchmark_scenario_from_cli_is_the_benchmarks_trial(tmp_path):
+    """``acs-jax simulate hand_ferrous --sensor bmi088 --rate 107`` gives the motion and field of the
+    benchmark's trial of that seed (acs_jax.sim.hand_motion.hand_ideal), on a steady 107 Hz clock."""
+    from acs_jax.sim.hand_motion import hand_ideal
+
+    out = tmp_path / "hf.npz"
+    assert main(["simulate", "hand_ferrous", "--sensor", "bmi088", "--rate", "107", "--seconds", "8", "--seed", "2",
+                 "--out", str(out)]) == 0
+    rec = load_npz(out)
+    np.testing.assert_allclose(np.diff(rec.t), 1 / 107.0, rtol=1e-9)
+    ideal = hand_ideal("hand_ferrous", 8.0, 2, sim_hz=535.0)  # the CLI simulates at rate × the preset's oversample (5)
+    np.testing.assert_allclose(rec.quat_ref, ideal.quat[::5][: rec.n], atol=1e-12)
+    assert np.abs(rec.gyr).max() > 3.0  # it moves fast
 
 
 def test_same_seed_same_output_and_units(small_preset, tmp_path):

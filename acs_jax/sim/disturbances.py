@@ -122,6 +122,26 @@ def sim_ideal(kind: str, seconds: float, seed: int):
                        eval_mask=mask, extras=ideal.extras)
 
 
+def _register():
+    """The four scenarios in ``acs-jax simulate`` (the ideal motion and field; the sensor,
+    rate and its hard/soft iron come from the CLI's ``--sensor``/``--rate``)."""
+    from acs_jax.sim.scenarios import scenario
+
+    summaries = {
+        "dipoles_passing": "benchmark: random turns and tilts while walking past dipoles 0.25-0.5 m beside the path",
+        "ferrous_surroundings": "benchmark: random turns and tilts, a slowly varying ~20 uT offset from 25 % to 75 % of the time",
+        "field_step": "benchmark: random turns and tilts, the horizontal field turns by 40 deg at half time for good",
+        "magnet_attached": "benchmark: random turns and tilts, a 25 uT body-fixed magnet from a third of the time on",
+    }
+    for kind, text in summaries.items():
+        def make(seconds: float | None = None, seed: int = 0, _kind=kind):
+            return sim_ideal(_kind, 60.0 if seconds is None else float(seconds), seed)
+        scenario(kind, text, 60.0)(make)
+
+
+_register()
+
+
 def disturbance_recordings(seeds, rates=RATES, seconds: float = 60.0, kinds=SCENARIOS):
     """Simulated recordings ``(Recording, [group])`` of every scenario in ``kinds``, for each
     seed in ``seeds`` and each output rate in ``rates`` (Hz).

@@ -75,6 +75,22 @@ def hand_ideal(kind: str, seconds: float, seed: int, sim_hz: float = 600.0):
                        temp=ideal.temp, name=f"{kind}_s{seed}", eval_mask=t >= 3.0, extras=ideal.extras)
 
 
+def _register():
+    """Both scenarios in ``acs-jax simulate`` (``--rate`` reads them at any rate on a steady clock)."""
+    from acs_jax.sim.scenarios import scenario
+
+    summaries = {"hand_clean": "benchmark: fast hand-moved sensor (turns of 40-110 deg in 0.3-0.8 s, lever arm "
+                               "0.05-0.4 m), undisturbed field",
+                 "hand_ferrous": "benchmark: fast hand-moved sensor, ferrous surroundings from 25 % to 75 % of the time"}
+    for kind, text in summaries.items():
+        def make(seconds: float | None = None, seed: int = 0, sim_hz: float = 600.0, _kind=kind):
+            return hand_ideal(_kind, 60.0 if seconds is None else float(seconds), seed, float(sim_hz))
+        scenario(kind, text, 60.0)(make)
+
+
+_register()
+
+
 def hand_recordings(seeds, rates=HAND_RATES, seconds: float = 60.0, kinds=HAND_SCENARIOS):
     """Simulated recordings ``(Recording, [group])`` of every scenario in ``kinds``, for each
     seed and rate (Hz): one BMI088 + BMM150 unit per (scenario, seed), the same motion read at

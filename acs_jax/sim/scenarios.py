@@ -13,7 +13,8 @@ from typing import Callable
 
 __all__ = ["Scenario", "scenario", "get_scenario", "list_scenarios"]
 
-_MODULES = ("acs_jax.sim.rigs", "acs_jax.sim.experiments", "acs_jax.sim.hexapod")
+_MODULES = ("acs_jax.sim.rigs", "acs_jax.sim.experiments", "acs_jax.sim.hexapod", "acs_jax.sim.disturbances",
+            "acs_jax.sim.hand_motion")
 _REGISTRY: dict[str, "Scenario"] = {}
 _loaded = False
 
