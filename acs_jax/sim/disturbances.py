@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["SIM_HZ", "SIM_FIELD", "SCENARIOS", "RATES", "sim_ideal", "dipole_field_uT", "disturbance_recordings",
-           "smooth_noise"]
+           "smooth_noise", "unit_recordings"]
 
 SIM_HZ = 600.0
 SIM_FIELD = (50.0, 53.0, 0.0)  # µT, inclination, declination 0: magnetic north = the truth's north
@@ -155,6 +155,16 @@ def disturbance_recordings(seeds, rates=RATES, seconds: float = 60.0, kinds=SCEN
     removed): what remains is the scenario's disturbance. Group labels
     ``sim/<kind>/<rate>Hz``; names ``<kind>_s<seed>@<rate>Hz``.
     """
+    return unit_recordings(lambda kind, seed: sim_ideal(kind, seconds, seed), SCENARIOS, kinds, seeds, rates)
+
+
+def unit_recordings(make_ideal, scenarios, kinds, seeds, rates, key_base: int = 0):
+    """``(Recording, [group])`` of ``make_ideal(kind, seed)`` (an :class:`~acs_jax.sim.ideal.IdealMotion`)
+    for each kind, seed and rate: one BMI088 + BMM150 unit per (kind, seed), drawn from
+    ``jax.random.PRNGKey(key_base + seed + 17 · scenarios.index(kind))``, read at every rate
+    from the same motion; the magnetometer as after a calibration with the unit's true
+    hard/soft iron (what remains is the scenario's field). Groups ``sim/<kind>/<rate>Hz``,
+    names ``<ideal name>@<rate>Hz``."""
     import jax
 
     from acs_jax.sim.sensors import SensorModel
@@ -163,15 +173,13 @@ def disturbance_recordings(seeds, rates=RATES, seconds: float = 60.0, kinds=SCEN
     out = []
     for kind in kinds:
         for seed in seeds:
-            ideal = sim_ideal(kind, seconds, seed)
-            key = jax.random.PRNGKey(seed + 17 * SCENARIOS.index(kind))
+            ideal = make_ideal(kind, seed)
+            key = jax.random.PRNGKey(key_base + seed + 17 * scenarios.index(kind))
             unit = model.draw(jax.random.fold_in(key, 1))
             M = np.asarray(unit.mag.M, np.float64)
             b = np.asarray(unit.mag.b, np.float64)
             for rate in rates:
                 rec = model.corrupt(unit, ideal, jax.random.fold_in(key, int(rate)), rate_hz=rate)
-                # the magnetometer as after a calibration (the unit's true hard/soft iron removed):
-                # what remains is the scenario's disturbance
                 rec = rec.replace(mag=np.linalg.solve(M, (rec.mag - b).T).T, name=f"{ideal.name}@{rate:.0f}Hz")
                 out.append((rec, [f"sim/{kind}/{rate:.0f}Hz"]))
     return out

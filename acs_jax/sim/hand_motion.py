@@ -94,22 +94,9 @@ _register()
 def hand_recordings(seeds, rates=HAND_RATES, seconds: float = 60.0, kinds=HAND_SCENARIOS):
     """Simulated recordings ``(Recording, [group])`` of every scenario in ``kinds``, for each
     seed and rate (Hz): one BMI088 + BMM150 unit per (scenario, seed), the same motion read at
-    every rate. Group labels ``sim/<kind>/<rate>Hz``; names ``<kind>_s<seed>@<rate>Hz``."""
-    import jax
+    every rate (:func:`acs_jax.sim.disturbances.unit_recordings`). Group labels
+    ``sim/<kind>/<rate>Hz``; names ``<kind>_s<seed>@<rate>Hz``."""
+    from acs_jax.sim.disturbances import unit_recordings
 
-    from acs_jax.sim.sensors import SensorModel
-
-    model = SensorModel("bmi088")
-    out = []
-    for kind in kinds:
-        for seed in seeds:
-            ideal = hand_ideal(kind, seconds, seed)
-            key = jax.random.PRNGKey(_SEED_BASE + seed + 17 * HAND_SCENARIOS.index(kind))
-            unit = model.draw(jax.random.fold_in(key, 1))
-            M = np.asarray(unit.mag.M, np.float64)
-            b = np.asarray(unit.mag.b, np.float64)
-            for rate in rates:
-                rec = model.corrupt(unit, ideal, jax.random.fold_in(key, int(rate)), rate_hz=rate)
-                rec = rec.replace(mag=np.linalg.solve(M, (rec.mag - b).T).T, name=f"{ideal.name}@{rate:.0f}Hz")
-                out.append((rec, [f"sim/{kind}/{rate:.0f}Hz"]))
-    return out
+    return unit_recordings(lambda kind, seed: hand_ideal(kind, seconds, seed), HAND_SCENARIOS, kinds, seeds, rates,
+                           key_base=_SEED_BASE)
