@@ -6,7 +6,10 @@ Groups (coarse, so that the run fits a 2-core CPU; :mod:`acs_jax.tune.corpus`):
 * ``Rasteiro``: the raw 9-axis files of the slow runs (eV50p, V_300) resampled to 100 Hz, reference
   pre-aligned per trial on VQF offline's 9D output (:func:`acs_jax.tune.corpus.align_reference`);
 * ``sim``: the four simulated disturbance scenarios at 50 and 100 Hz, seeds 100, 101 (training)
-  and 200 (validation) — never the benchmark's seeds 0, 1, 2.
+  and 200 (validation) — never the benchmark's seeds 0, 1, 2;
+* ``hand`` (since session 15): the simulated fast hand-moved sensor, clean and ferrous field, at 40 and
+  107 Hz, the same seeds; held out, it is judged on the benchmark's hand-moved trials at 40, 90, 107 and
+  125 Hz.
 
 Inside every training group, every 4th source trial (sim: seed 200) is an inner validation
 set: early stopping selects on it, never on the held-out group. The loss is the mean of the
@@ -18,7 +21,8 @@ weight split evenly over its parts, plus ``λ Σ (θ − θ₀)²`` towards the 
 For each group G: tune on the other groups, then run the defaults, the tuned set and VQF online
 on G's *benchmark* trials (``benchmarks/generalisation.py``'s builders: full-length BROAD at
 286 and 48 Hz, all Rasteiro files scored with the per-filter alignment fit, the simulated
-scenarios at 50/100/300 Hz with seeds 0…2). Then one fit on all groups: the candidate defaults.
+scenarios at 50/100/300 Hz and the hand-moved ones at 40/90/107/125 Hz with seeds 0…2). Then one fit on all
+groups: the candidate defaults.
 
 With ``--groups fine`` BROAD is three groups by type instead of one (``BROAD-rotation``,
 ``BROAD-translation``, ``BROAD-disturbed``: the issue's "BROAD group type"; tapping, vibration and the
@@ -89,11 +93,13 @@ def build_corpus(quick: bool, fine: bool = False):
         b = [r.slice(0, 286 * 40) for r in C.broad_recordings(root)[:4]]
         ras = [r for r, _ in C.rasteiro_recordings(root, speeds=("eV50p",))][:4]
         sims = [C.sim_part(50.0, seeds=(100,), val_seeds=(200,), seconds=20.0, kinds=("field_step",))]
+        hands = [C.hand_part(40.0, seeds=(100,), val_seeds=(200,), seconds=20.0, kinds=("hand_clean",))]
         every = 2
     else:
         b = C.broad_recordings(root)
         ras = [r for r, _ in C.rasteiro_recordings(root, speeds=RASTEIRO_TRAIN_SPEEDS)]
         sims = [C.sim_part(50.0, val_seeds=(200,)), C.sim_part(100.0, val_seeds=(200,))]
+        hands = [C.hand_part(40.0, val_seeds=(200,)), C.hand_part(107.0, val_seeds=(200,))]
         every = 4
     # BROAD as one group, or (fine) one group per type with at least two trials to split
     broad = {"BROAD": b} if not fine else {f"BROAD-{t}": s for t, s in C.broad_by_type(b).items() if len(s) >= 2}
@@ -101,6 +107,7 @@ def build_corpus(quick: bool, fine: bool = False):
     # Rasteiro's reference pre-aligned on VQF offline's 9D output (independent of our parameters)
     groups["Rasteiro"] = [C.rasteiro_part(ras, reference=lambda r: vqf_offline(r, True), every=every)]
     groups["sim"] = sims
+    groups["hand"] = hands  # the fast hand-moved sensor at the issue's unseen rates (since session 15)
     for g, parts in groups.items():
         for p in parts:
             p.weight = 1.0 / len(parts)  # every group weighs the same in the corpus loss
@@ -132,9 +139,14 @@ def eval_trials(quick: bool, seeds: int, fine: bool = False):
     if quick:
         from acs_jax.sim.disturbances import disturbance_recordings
 
+        from acs_jax.sim.hand_motion import hand_recordings
+
         sim = [r for r, _ in disturbance_recordings((0,), (50.0, 300.0), 20.0, ("field_step",))]
+        hand = [r for r, _ in hand_recordings((0,), (40.0,), 20.0, ("hand_clean",))]
     else:
-        sim = [r for r, _ in G.sim_trials(False, seeds)]
+        sim_all = G.sim_trials(False, seeds)
+        sim = [r for r, g in sim_all if not g[0].startswith("sim/hand_")]
+        hand = [r for r, g in sim_all if g[0].startswith("sim/hand_")]
     out = {"BROAD@286Hz": (b, False), "BROAD@48Hz": ([decimate(r, 6) for r in b], False)}
     if fine:
         from acs_jax.tune.corpus import broad_by_type
@@ -146,6 +158,8 @@ def eval_trials(quick: bool, seeds: int, fine: bool = False):
     out["Rasteiro fast"] = ([r for r, g in ras if g[0].endswith("/fast")], True)
     for rate in sorted({round(r.sample_rate) for r in sim}):
         out[f"sim@{rate}Hz"] = ([r for r in sim if round(r.sample_rate) == rate], False)
+    for rate in sorted({round(r.sample_rate) for r in hand}):
+        out[f"hand@{rate}Hz"] = ([r for r in hand if round(r.sample_rate) == rate], False)
     return out
 
 
@@ -260,8 +274,8 @@ def main(argv=None):
     ap.add_argument("--seeds", type=int, default=3, help="benchmark sim seeds to evaluate on (0 … N−1)")
     ap.add_argument("--groups", choices=("dataset", "fine"), default="fine",
                     help="what a fold holds out: 'fine' (default) BROAD split by group type (BROAD-rotation, "
-                         "BROAD-translation, BROAD-disturbed) beside Rasteiro and sim, or 'dataset': a whole dataset "
-                         "(BROAD, Rasteiro, sim)")
+                         "BROAD-translation, BROAD-disturbed) beside Rasteiro, sim and hand, or 'dataset': a whole "
+                         "dataset (BROAD, Rasteiro, sim, hand)")
     ap.add_argument("--folds", default=None, help="comma-separated groups to hold out, and 'all' (default: every group, then all)")
     ap.add_argument("--json", default=None)
     ap.add_argument("--out-dir", default=None, help="LOGO files (default benchmarks/results/corpus_logo)")

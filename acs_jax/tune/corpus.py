@@ -36,6 +36,9 @@ Sources (the same trials as ``benchmarks/generalisation.py``, which evaluates ev
   disturbance scenarios with randomly drawn BMI088 + BMM150 units (noise, bias, scale,
   misalignment), at 50, 100 and 300 Hz. The training seeds (:data:`TRAIN_SEEDS`) are
   disjoint from the benchmark's (0, 1, 2), so the benchmark's sim trials are never trained on.
+* **Hand-moved** (:func:`hand_part`, :mod:`acs_jax.sim.hand_motion`, since session 15): the fast
+  hand-moved sensor in a clean and a ferrous field, at the rates of the issue's unseen
+  recordings (``benchmarks/corpus_tuning.py`` trains at 40 and 107 Hz), the same training seeds.
 
 Lengths are cut to a multiple of each part's window length ``seg_len`` only by padding
 (invalid samples); ``max_seconds`` truncates recordings to bound the cost of a step.
@@ -52,7 +55,7 @@ import numpy as np
 from acs_jax.recording import Recording
 
 __all__ = ["CorpusPart", "TRAIN_SEEDS", "BROAD_TYPES", "broad_type", "broad_by_type", "broad_part", "broad_recordings", "rasteiro_recordings", "rasteiro_part",
-           "sim_part", "training_parts", "align_reference", "split_sources", "source_of", "seg_len_for", "defaults_reference"]
+           "sim_part", "hand_part", "training_parts", "align_reference", "split_sources", "source_of", "seg_len_for", "defaults_reference"]
 
 TRAIN_SEEDS = (100, 101)  # simulated training seeds; benchmarks/generalisation.py evaluates on 0, 1, 2
 WINDOW_S = 7.0  # s, target length of a tuning window (truncated back-propagation horizon) at every rate
@@ -225,3 +228,15 @@ def sim_part(rate_hz: float, seeds: Sequence[int] = TRAIN_SEEDS, val_seeds: Sequ
     tr = [r for r, _ in disturbance_recordings(seeds, (rate_hz,), seconds, kinds)]
     va = [r for r, _ in disturbance_recordings(val_seeds, (rate_hz,), seconds, kinds)] if val_seeds else []
     return CorpusPart("sim", float(rate_hz), tr, va, seg_len_for(rate_hz, chunk))
+
+
+def hand_part(rate_hz: float, seeds: Sequence[int] = TRAIN_SEEDS, val_seeds: Sequence[int] = (), seconds: float = 60.0,
+              chunk: int = 64, kinds=None) -> CorpusPart:
+    """Simulated fast hand-moved recordings (:func:`acs_jax.sim.hand_motion.hand_recordings`) at
+    ``rate_hz``: training ``seeds``, validation ``val_seeds``; group ``"hand"``."""
+    from acs_jax.sim.hand_motion import HAND_SCENARIOS, hand_recordings
+
+    kinds = HAND_SCENARIOS if kinds is None else kinds
+    tr = [r for r, _ in hand_recordings(seeds, (rate_hz,), seconds, kinds)]
+    va = [r for r, _ in hand_recordings(val_seeds, (rate_hz,), seconds, kinds)] if val_seeds else []
+    return CorpusPart("hand", float(rate_hz), tr, va, seg_len_for(rate_hz, chunk))
