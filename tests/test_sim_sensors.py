@@ -243,3 +243,18 @@ def test_output_rate_that_divides_the_simulation_rate_takes_the_simulation_sampl
     np.testing.assert_array_equal(rec.t, ideal.t[::6])
     np.testing.assert_array_equal(rec.quat_ref, ideal.quat[::6])
     np.testing.assert_allclose(rec.gyr, ideal.gyr[::6], atol=1e-6)
+
+
+def test_a_rounded_simulation_clock_that_divides_the_rate_keeps_its_samples():
+    """The hexapod's clock accumulates float32 steps (0.0100000007 s), so k/50 s drifts off its
+    samples by up to a few hundredths of a step over a walk; 50 Hz from it is still every second
+    simulation sample (a steady clock in the simulation's own time), taken exactly."""
+    import dataclasses as dc
+
+    ideal, _ = _sine_turn(seconds=20.0, sim_hz=100.0)
+    t32 = np.concatenate([[0.0], np.cumsum(np.full(len(ideal.t) - 1, np.float32(0.01), np.float32))]).astype(np.float64)
+    assert np.abs(t32 - ideal.t).max() > 1e-4  # the drift is real
+    ideal = dc.replace(ideal, t=t32)
+    rec = corrupt(nominal_unit(ideal_spec(50.0)), ideal, jax.random.PRNGKey(0), rate_hz=50.0)
+    np.testing.assert_array_equal(rec.t, t32[::2])
+    np.testing.assert_array_equal(rec.quat_ref, ideal.quat[::2])

@@ -251,20 +251,22 @@ def output_samples(t: np.ndarray, rate_hz: float | None):
     rate (107 Hz from 600 Hz) the nearest simulation sample (:func:`output_indices`) would
     put the samples 5 or 6 steps apart, a recording whose median rate is 100 or 120 Hz and
     whose gyro a fixed-step peer integrates with the wrong step. ``frac`` is ``None`` where
-    every output time is a simulation sample (within 1e-6 of a step, the rate divides the
-    simulation rate); the samples are then those of :func:`output_indices`, exactly.
+    the rate divides the simulation rate (``f_sim / rate`` within 10⁻³ of an integer ``m``:
+    every ``m``-th simulation sample is a steady clock in the simulation's own time, whose
+    steps may carry rounding, e.g. the hexapod's float32 clock); the samples are then those
+    of :func:`output_indices`, exactly.
     """
     t = np.asarray(t, np.float64)
     n = t.shape[0]
     idx = output_indices(t, rate_hz)
     if n < 2 or rate_hz is None or len(idx) == n:
         return idx, None, t[idx] - t[0]
+    ratio = 1.0 / (float(np.median(np.diff(t))) * float(rate_hz))
+    if abs(ratio - round(ratio)) < 1e-3:
+        return idx, None, t[idx] - t[0]
     k = np.arange(int(np.floor((t[-1] - t[0]) * rate_hz + 1e-9)) + 1)
     t_out = k / float(rate_hz)
     pos = np.interp(t_out, t - t[0], np.arange(n, dtype=np.float64))  # fractional sample index
-    near = np.round(pos)
-    if np.all(np.abs(pos - near) < 1e-6):
-        return idx, None, t[idx] - t[0]
     i0 = np.clip(np.floor(pos + 1e-6), 0, n - 1).astype(np.int64)
     frac = np.clip(pos - i0, 0.0, None)
     frac[frac < 1e-6] = 0.0
