@@ -138,15 +138,16 @@ def eval_trials(quick: bool, seeds: int, fine: bool = False):
         ras = ras[:2] + ras[-2:]
     if quick:
         from acs_jax.sim.disturbances import disturbance_recordings
-
         from acs_jax.sim.hand_motion import hand_recordings
 
         sim = [r for r, _ in disturbance_recordings((0,), (50.0, 300.0), 20.0, ("field_step",))]
         hand = [r for r, _ in hand_recordings((0,), (40.0,), 20.0, ("hand_clean",))]
     else:
-        sim_all = G.sim_trials(False, seeds)
-        sim = [r for r, g in sim_all if not g[0].startswith("sim/hand_")]
-        hand = [r for r, g in sim_all if g[0].startswith("sim/hand_")]
+        from acs_jax.sim.hand_motion import HAND_SCENARIOS
+
+        sim, hand = [], []
+        for r, (g,) in G.sim_trials(False, seeds):  # groups sim/<kind>/<rate>Hz
+            (hand if g.split("/")[1] in HAND_SCENARIOS else sim).append(r)
     out = {"BROAD@286Hz": (b, False), "BROAD@48Hz": ([decimate(r, 6) for r in b], False)}
     if fine:
         from acs_jax.tune.corpus import broad_by_type

@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["SIM_HZ", "SIM_FIELD", "SCENARIOS", "RATES", "sim_ideal", "dipole_field_uT", "disturbance_recordings",
-           "smooth_noise", "unit_recordings"]
+           "smooth_noise", "ferrous_offset", "unit_recordings"]
 
 SIM_HZ = 600.0
 SIM_FIELD = (50.0, 53.0, 0.0)  # µT, inclination, declination 0: magnetic north = the truth's north
@@ -70,6 +70,14 @@ def smooth_noise(n, rng, tau_s, fs=SIM_HZ, dims=3):
     return x / np.sqrt(np.mean(x**2, axis=0))
 
 
+def ferrous_offset(t, seconds: float, h, rng, fs: float = SIM_HZ):
+    """Earth-frame field offset (µT, ``(len(t), 3)``) of steel surroundings entered from 25 % to
+    75 % of ``seconds`` (1 s ramps): a smooth random offset of RMS 0.4 ‖h‖/√3 per axis
+    (:func:`smooth_noise`, τ = 3 s, at ``fs``), ≈ 40 % of the field ``h``."""
+    w = np.clip((t - 0.25 * seconds) / 1.0, 0, 1) * np.clip((0.75 * seconds - t) / 1.0, 0, 1)
+    return 0.4 * np.linalg.norm(h) / np.sqrt(3) * smooth_noise(len(t), rng, 3.0, fs) * w[:, None]
+
+
 def dipole_field_uT(p, pos, moment):
     """Field (µT) at points ``p`` (N, 3) m of a dipole of ``moment`` (A·m²) at ``pos``:
     ``B = μ0/4π (3 (m·r̂) r̂ − m)/|r|³`` (as :func:`acs_jax.sim.hexapod.convert.dipole_field_uT`,
@@ -100,9 +108,7 @@ def sim_ideal(kind: str, seconds: float, seed: int):
             pos = np.array([x, rng.uniform(0.25, 0.5) * rng.choice([-1, 1]), rng.uniform(-0.2, 0.2)])
             B += dipole_field_uT(p, pos, rng.uniform(2.0, 6.0) * d / np.linalg.norm(d))
     elif kind == "ferrous_surroundings":
-        # from 15 s to 45 s (of 60) inside a steel structure: a slowly varying offset of ~40 % of |h|
-        w = np.clip((t - 0.25 * seconds) / 1.0, 0, 1) * np.clip((0.75 * seconds - t) / 1.0, 0, 1)
-        B = 0.4 * np.linalg.norm(h) / np.sqrt(3) * smooth_noise(n, rng, 3.0) * w[:, None]
+        B = ferrous_offset(t, seconds, h, rng)
     elif kind == "field_step":
         # at half time the horizontal field turns by 40° (norm and dip unchanged) and stays
         ang = np.radians(40.0) * rng.choice([-1, 1]) * (t >= 0.5 * seconds)

@@ -12,8 +12,8 @@ The issue's unseen recordings include fast hand-moved chains (gyro 99th percenti
   gravity: up to ≈ 4 g); after 30 % of the turns a slower move back to within 20° of level,
   after 40 % a pause of 0.05–0.6 s.
 * **Field**: ``hand_clean`` the undisturbed 50 µT, dip 53°; ``hand_ferrous`` adds from 25 % to
-  75 % of the time the smooth random offset of :mod:`acs_jax.sim.disturbances`'
-  ``ferrous_surroundings`` (RMS 0.4 ‖h‖/√3 per axis, τ = 3 s).
+  75 % of the time the offset of :mod:`acs_jax.sim.disturbances`' ``ferrous_surroundings``
+  (:func:`~acs_jax.sim.disturbances.ferrous_offset`: RMS 0.4 ‖h‖/√3 per axis, τ = 3 s).
 
 :func:`hand_recordings` reads the motion with a randomly drawn BMI088 + BMM150 unit
 (±1000 °/s: no clipping below 17 rad/s) at each requested rate, on a steady sample clock
@@ -57,7 +57,7 @@ def hand_motion(seconds: float, rng, sim_hz: float = 600.0):
 
 def hand_ideal(kind: str, seconds: float, seed: int, sim_hz: float = 600.0):
     """Ideal motion of scenario ``kind`` (:data:`HAND_SCENARIOS`) with its field in ``mag``."""
-    from acs_jax.sim.disturbances import SIM_FIELD, smooth_noise
+    from acs_jax.sim.disturbances import SIM_FIELD, ferrous_offset
     from acs_jax.sim.ideal import IdealMotion
     from acs_jax.sim.trajectory import geomagnetic_field, np_quat_rotate_inv
 
@@ -69,8 +69,7 @@ def hand_ideal(kind: str, seconds: float, seed: int, sim_hz: float = 600.0):
     t, q = ideal.t, ideal.quat
     B = np.zeros((len(t), 3))
     if kind == "hand_ferrous":
-        w = np.clip((t - 0.25 * seconds) / 1.0, 0, 1) * np.clip((0.75 * seconds - t) / 1.0, 0, 1)
-        B = 0.4 * np.linalg.norm(h) / np.sqrt(3) * smooth_noise(len(t), rng, 3.0, sim_hz) * w[:, None]
+        B = ferrous_offset(t, seconds, h, rng, sim_hz)
     return IdealMotion(t=t, quat=q, gyr=ideal.gyr, acc=ideal.acc, mag=np_quat_rotate_inv(q, h[None] + B),
                        temp=ideal.temp, name=f"{kind}_s{seed}", eval_mask=t >= 3.0, extras=ideal.extras)
 

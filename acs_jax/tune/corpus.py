@@ -224,10 +224,8 @@ def sim_part(rate_hz: float, seeds: Sequence[int] = TRAIN_SEEDS, val_seeds: Sequ
     """Simulated disturbance recordings at ``rate_hz``: training ``seeds``, validation ``val_seeds``."""
     from acs_jax.sim.disturbances import SCENARIOS, disturbance_recordings
 
-    kinds = SCENARIOS if kinds is None else kinds
-    tr = [r for r, _ in disturbance_recordings(seeds, (rate_hz,), seconds, kinds)]
-    va = [r for r, _ in disturbance_recordings(val_seeds, (rate_hz,), seconds, kinds)] if val_seeds else []
-    return CorpusPart("sim", float(rate_hz), tr, va, seg_len_for(rate_hz, chunk))
+    return _simulated_part("sim", disturbance_recordings, SCENARIOS if kinds is None else kinds, rate_hz, seeds,
+                           val_seeds, seconds, chunk)
 
 
 def hand_part(rate_hz: float, seeds: Sequence[int] = TRAIN_SEEDS, val_seeds: Sequence[int] = (), seconds: float = 60.0,
@@ -236,7 +234,12 @@ def hand_part(rate_hz: float, seeds: Sequence[int] = TRAIN_SEEDS, val_seeds: Seq
     ``rate_hz``: training ``seeds``, validation ``val_seeds``; group ``"hand"``."""
     from acs_jax.sim.hand_motion import HAND_SCENARIOS, hand_recordings
 
-    kinds = HAND_SCENARIOS if kinds is None else kinds
-    tr = [r for r, _ in hand_recordings(seeds, (rate_hz,), seconds, kinds)]
-    va = [r for r, _ in hand_recordings(val_seeds, (rate_hz,), seconds, kinds)] if val_seeds else []
-    return CorpusPart("hand", float(rate_hz), tr, va, seg_len_for(rate_hz, chunk))
+    return _simulated_part("hand", hand_recordings, HAND_SCENARIOS if kinds is None else kinds, rate_hz, seeds,
+                           val_seeds, seconds, chunk)
+
+
+def _simulated_part(group, recordings, kinds, rate_hz, seeds, val_seeds, seconds, chunk) -> CorpusPart:
+    """A part of ``recordings(seeds, rates, seconds, kinds)`` at one rate (training and validation seeds)."""
+    tr = [r for r, _ in recordings(seeds, (rate_hz,), seconds, kinds)]
+    va = [r for r, _ in recordings(val_seeds, (rate_hz,), seconds, kinds)] if val_seeds else []
+    return CorpusPart(group, float(rate_hz), tr, va, seg_len_for(rate_hz, chunk))
